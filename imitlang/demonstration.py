@@ -1,0 +1,93 @@
+"""A demonstration as the learner sees it: a hand trajectory in its context.
+
+The learner is never told which task a demonstration is of. It gets the hand
+path, the object's position and the static speech vector of what was heard
+during the demonstration (paper II-A, III-A). From these it derives the
+samples of section II: velocity, policy outputs, task spaces and context.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .framing import Framing, task_space
+from .policy import hand_velocity, policy_outputs
+
+__all__ = ["Demonstration", "context_vector", "CONTEXT_NAMES"]
+
+
+def context_vector(hand_start: np.ndarray, object_position: np.ndarray, speech: np.ndarray) -> np.ndarray:
+    """The context of a demonstration or of a reproduction scene.
+
+    It is what the learner perceives when a task starts: where its hand is,
+    where the object is and what it hears (paper II-D, III-A).
+
+    Returns
+    -------
+    context : array, shape (4 + n_speech,)
+        ``hand_x, hand_y, object_x, object_y, speech_1 .. speech_k``.
+    """
+    return np.concatenate([np.ravel(hand_start), np.ravel(object_position), np.ravel(speech)]).astype(float)
+
+
+def CONTEXT_NAMES(n_speech: int) -> list[str]:  # noqa: N802 - a name list, read like a constant
+    """Names of the context dimensions, as in :func:`context_vector`."""
+    return ["hand_x", "hand_y", "object_x", "object_y"] + [f"speech_{i + 1}" for i in range(n_speech)]
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """One unlabeled demonstration.
+
+    Parameters
+    ----------
+    hand : array, shape (n_samples, 2)
+        Absolute hand positions in time order.
+    object_position : array, shape (2,)
+    speech : array, shape (n_speech,)
+        Static speech vector of the sound heard during the demonstration.
+    id : str
+        A name for logs; never used for learning.
+    """
+
+    hand: np.ndarray
+    object_position: np.ndarray
+    speech: np.ndarray
+    id: str = ""
+    velocity: np.ndarray = field(init=False, repr=False)
+    outputs: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        hand = np.asarray(self.hand, dtype=float)
+        obj = np.asarray(self.object_position, dtype=float)
+        speech = np.asarray(self.speech, dtype=float)
+        if hand.ndim != 2 or hand.shape[1] != 2 or len(hand) < 3:
+            raise ValueError(f"demonstration {self.id!r}: hand must have shape (n_samples >= 3, 2), got {hand.shape}")
+        if obj.shape != (2,):
+            raise ValueError(f"demonstration {self.id!r}: object_position must have shape (2,), got {obj.shape}")
+        if speech.ndim != 1 or len(speech) == 0:
+            raise ValueError(f"demonstration {self.id!r}: speech must have shape (n_speech,), got {speech.shape}")
+        for name, arr in (("hand", hand), ("object_position", obj), ("speech", speech)):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"demonstration {self.id!r}: {name} contains NaN or infinity")
+        object.__setattr__(self, "hand", hand[:-1])
+        object.__setattr__(self, "object_position", obj)
+        object.__setattr__(self, "speech", speech)
+        # Samples are all but the last position: the last has no next displacement.
+        object.__setattr__(self, "velocity", hand_velocity(hand)[:-1])
+        object.__setattr__(self, "outputs", policy_outputs(hand))
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.hand)
+
+    @property
+    def context(self) -> np.ndarray:
+        """Context when the demonstration started, shape (4 + n_speech,)."""
+        return context_vector(self.hand[0], self.object_position, self.speech)
+
+    def task_space(self, framing: Framing, velocity_weight: float) -> np.ndarray:
+        """Samples in the task space of ``framing``, shape (n_samples, n_dims)."""
+        return task_space(framing, self.hand, self.velocity, self.object_position, velocity_weight)

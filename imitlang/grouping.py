@@ -1,0 +1,480 @@
+"""Grouping unlabeled demonstrations into tasks (paper, section II-C).
+
+The memberships ``m[i, t]`` (shape ``(n_demos, n_candidates)``, each row
+summing to 1) are the state of a dynamical system. Each of the 50 steps
+applies three updates to the old memberships ``M_s`` to get ``M_mod``:
+
+1. policy difference, with tension (:func:`policy_update`);
+2. framing similarity (:func:`framing_update`);
+3. preferring few tasks (:func:`few_tasks_update`);
+
+then mixes ``M_{s+1} = 0.5 M_s + 0.5 M_mod`` (:func:`grouping_step`).
+After the last step each task gets the framing in which its members look
+most alike (:func:`task_framings`).
+
+Everything here is a pure function of arrays except :func:`group`, which
+runs the steps and calls an observer with the full state after each one.
+Multiplicative updates are carried out in log space; they are the same
+products as the printed sequential updates, without underflow.
+Departures of the ``default`` variant from the printed text are listed, with
+their evidence, in ``docs/algorithm.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Literal, Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.special import logsumexp
+
+from .demonstration import Demonstration
+from .framing import FRAMINGS, Framing
+
+__all__ = [
+    "GroupingConfig",
+    "GroupingState",
+    "GroupingResult",
+    "policy_differences",
+    "initial_memberships",
+    "floor_and_normalize",
+    "weighted_mean_error",
+    "policy_weights",
+    "policy_update",
+    "framing_preference",
+    "framing_update",
+    "few_tasks_update",
+    "grouping_step",
+    "task_framings",
+    "group",
+]
+
+
+@dataclass(frozen=True)
+class GroupingConfig:
+    """Parameters of the grouping dynamical system.
+
+    Attributes
+    ----------
+    framings : tuple of Framing
+        The framings a task may be defined in.
+    velocity_weight : float
+        Weight of hand velocity in the task-space distance.
+    compare_points : int
+        Points of demonstration ``m`` compared with their nearest neighbours
+        in ``n`` for ``diff_mn`` (the paper uses 10).
+    preference : {"printed", "mean_one"}
+        ``W_mf`` as printed (divided by ``F`` times the sum, so it averages
+        ``1/F^2``) or as the text says it should (averaging 1).
+    push : {"printed", "inverted"}
+        Factors when two demonstrations prefer different framings: as printed
+        (``W_mf/W_nf`` and ``W_nf/W_mf``, both above 1, which pulls) or
+        inverted so that they push each other out, as the text says.
+    framing_strength : float
+        Exponent on every framing factor (1 as printed). With ``W_mf``
+        averaging 1, full-strength factors multiply over all ``n`` and swamp
+        the policy update; ``1 / (n_demos - 1)`` makes them a geometric mean.
+    steps, floor, mix : int, float, float
+        50 steps, the floor 0.0001 and the 0.5 mixing of II-C.
+    """
+
+    framings: tuple[Framing, ...] = FRAMINGS
+    velocity_weight: float = 1.0
+    compare_points: int = 10
+    preference: Literal["printed", "mean_one"] = "printed"
+    push: Literal["printed", "inverted"] = "printed"
+    framing_strength: float = 1.0
+    steps: int = 50
+    floor: float = 1e-4
+    mix: float = 0.5
+
+
+@dataclass(frozen=True)
+class GroupingState:
+    """The state after one grouping step, as handed to an observer.
+
+    Attributes
+    ----------
+    step : int
+        0 for the random initial memberships, then 1 .. ``steps``.
+    memberships : array, shape (n_demos, n_candidates)
+    tension : array, shape (n_candidates,)
+        ``T_t`` of the policy update of this step (zeros at step 0).
+    mass : array, shape (n_candidates,)
+        Sum of memberships of each candidate task.
+    framing_preference : array, shape (n_demos, n_framings)
+        ``W_mf``.
+    """
+
+    step: int
+    memberships: np.ndarray
+    tension: np.ndarray
+    mass: np.ndarray
+    framing_preference: np.ndarray
+
+
+@dataclass(frozen=True)
+class GroupingResult:
+    """Outcome of the grouping.
+
+    Attributes
+    ----------
+    memberships : array, shape (n_demos, n_candidates)
+    tasks : array of int, shape (n_tasks,)
+        Candidate columns that have a member with ``m > 0.5`` (paper, fig. 2).
+    labels : array of int, shape (n_demos,)
+        Index into ``tasks`` of each demonstration's most probable task.
+    framings : array of int, shape (n_tasks,)
+        Index into the config's framings of each task's framing.
+    differences : array, shape (n_demos, n_demos, n_framings)
+        ``diff_mnf``.
+    history : list of GroupingState
+    """
+
+    memberships: np.ndarray
+    tasks: np.ndarray
+    labels: np.ndarray
+    framings: np.ndarray
+    differences: np.ndarray
+    history: list[GroupingState] = field(repr=False)
+
+    @property
+    def n_tasks(self) -> int:
+        return len(self.tasks)
+
+    def certain_fraction(self, high: float = 0.95, low: float = 0.005) -> float:
+        """Fraction of memberships above ``high`` or below ``low`` (paper, fig. 2)."""
+        m = self.memberships
+        return float(np.mean((m > high) | (m < low)))
+
+
+# --------------------------------------------------------------------- policy difference
+
+
+def _compare_indices(n_samples: int, n_points: int) -> np.ndarray:
+    """``n_points`` sample indices spread evenly over a demonstration."""
+    return np.unique(np.linspace(0, n_samples - 1, n_points).round().astype(int))
+
+
+def policy_differences(
+    demonstrations: Sequence[Demonstration],
+    framings: Sequence[Framing],
+    velocity_weight: float,
+    compare_points: int = 10,
+) -> np.ndarray:
+    """Policy differences ``diff_mnf`` between demonstrations, per framing (II-C).
+
+    For each framing, ``compare_points`` samples of ``m`` are matched to their
+    nearest samples of ``n`` in that framing's task space, and ``diff_mnf`` is
+    the mean squared difference of their policy outputs.
+
+    Returns
+    -------
+    diff : array, shape (n_demos, n_demos, n_framings)
+        Zero on the diagonal.
+    """
+    n = len(demonstrations)
+    diff = np.zeros((n, n, len(framings)))
+    for f, framing in enumerate(framings):
+        spaces = [d.task_space(framing, velocity_weight) for d in demonstrations]
+        trees = [cKDTree(s) for s in spaces]
+        for m in range(n):
+            idx = _compare_indices(demonstrations[m].n_samples, compare_points)
+            queries = spaces[m][idx]
+            outputs_m = demonstrations[m].outputs[idx]
+            for j in range(n):
+                if j == m:
+                    continue
+                _, nearest = trees[j].query(queries)
+                delta = outputs_m - demonstrations[j].outputs[nearest]
+                diff[m, j, f] = np.mean(np.sum(delta**2, axis=1))
+    return diff
+
+
+# --------------------------------------------------------------------- memberships
+
+
+def floor_and_normalize(memberships: np.ndarray, floor: float) -> np.ndarray:
+    """Rows summing to 1 with no value below ``floor`` (II-C).
+
+    Values below the floor are raised to it and the others scaled down so
+    that each row still sums to 1.
+
+    Parameters
+    ----------
+    memberships : array, shape (n_demos, n_candidates)
+        Non-negative, any row sums.
+    floor : float
+        Must be below ``1 / n_candidates``.
+    """
+    m = np.asarray(memberships, dtype=float)
+    m = m / m.sum(axis=1, keepdims=True)
+    if floor <= 0:
+        return m
+    if floor * m.shape[1] >= 1:
+        raise ValueError(f"floor {floor} is too high for {m.shape[1]} candidate tasks")
+    for _ in range(m.shape[1]):
+        low = m < floor
+        if not np.any(m[low] < floor * (1 - 1e-12)):
+            break
+        free = np.where(low, 0.0, m)
+        budget = 1.0 - floor * low.sum(axis=1, keepdims=True)
+        m = np.where(low, floor, free * budget / free.sum(axis=1, keepdims=True))
+    return m
+
+
+def initial_memberships(n_demos: int, n_candidates: int, floor: float, rng: np.random.Generator) -> np.ndarray:
+    """Random memberships, each row summing to 1 (II-C), shape (n_demos, n_candidates)."""
+    return floor_and_normalize(rng.uniform(size=(n_demos, n_candidates)), floor)
+
+
+def _log_pairwise_update(log_m: np.ndarray, m_old: np.ndarray, factor: np.ndarray) -> np.ndarray:
+    """Apply ``m_mt <- (1 - m_nt,old) m_mt + m_nt,old m_mt factor_mnt`` for all ``n != m``.
+
+    The sequential updates multiply ``m_mt`` by ``1 + m_nt,old (factor_mnt - 1)``;
+    their product is taken in logs.
+
+    Parameters
+    ----------
+    log_m : array, shape (n_demos, n_candidates)
+    m_old : array, shape (n_demos, n_candidates)
+    factor : array, shape (n_demos, n_demos, n_candidates)
+        ``factor[m, n, t]``; the diagonal ``n == m`` is ignored.
+    """
+    n = len(m_old)
+    terms = np.log1p(m_old[None, :, :] * (factor - 1.0))
+    terms[np.arange(n), np.arange(n), :] = 0.0
+    return log_m + terms.sum(axis=1)
+
+
+def weighted_mean_error(diff: np.ndarray, m_old: np.ndarray) -> np.ndarray:
+    """``WME_mt = sum_{i != m} diff_mi m_it,old`` (II-C, policy difference).
+
+    Parameters
+    ----------
+    diff : array, shape (n_demos, n_demos)
+        Policy difference over the best framing, zero diagonal.
+    m_old : array, shape (n_demos, n_candidates)
+
+    Returns
+    -------
+    wme : array, shape (n_demos, n_candidates)
+    """
+    off = diff.copy()
+    np.fill_diagonal(off, 0.0)
+    return off @ m_old
+
+
+def policy_weights(diff: np.ndarray, wme: np.ndarray) -> np.ndarray:
+    """``w_mn = (N-1) exp(-diff_mn / WME_mt) / sum_{i != m} exp(-diff_mi / WME_mt)`` (II-C).
+
+    Returns
+    -------
+    w : array, shape (n_demos, n_demos, n_candidates)
+        ``w[m, n, t]``, averaging 1 over ``n != m``; zero on the diagonal.
+    """
+    n = len(diff)
+    logits = -diff[:, :, None] / np.maximum(wme[:, None, :], 1e-300)
+    logits[np.arange(n), np.arange(n), :] = -np.inf
+    return (n - 1) * np.exp(logits - logsumexp(logits, axis=1, keepdims=True))
+
+
+def policy_update(m_old: np.ndarray, diff: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
+    """The policy-difference update with tension (II-C).
+
+    Parameters
+    ----------
+    m_old : array, shape (n_demos, n_candidates)
+    diff : array, shape (n_demos, n_demos)
+        Lowest policy difference over framings.
+    floor : float
+
+    Returns
+    -------
+    memberships : array, shape (n_demos, n_candidates)
+    tension : array, shape (n_candidates,)
+        ``T_t = sum_i WME_it m_it,old``.
+    """
+    wme = weighted_mean_error(diff, m_old)
+    w = policy_weights(diff, wme)
+    log_m = _log_pairwise_update(np.log(m_old), m_old, w)
+    m = floor_and_normalize(np.exp(log_m - log_m.max(axis=1, keepdims=True)), floor)
+    tension = np.sum(wme * m_old, axis=0)
+    m = floor_and_normalize(m / np.maximum(tension, 1e-300)[None, :], floor)
+    return m, tension
+
+
+# --------------------------------------------------------------------- framing similarity
+
+
+def framing_preference(diff: np.ndarray, preference: str = "printed") -> np.ndarray:
+    """Preference ``W_mf`` of each demonstration for each framing (II-C).
+
+    ``S_mf = sum_{i != m} 1 / diff_mif``. As printed,
+    ``W_mf = S_mf / (F sum_f S_mf)``, which averages ``1/F^2``; with
+    ``preference="mean_one"``, ``W_mf = F S_mf / sum_f S_mf``, which averages
+    1 as the text says.
+
+    Parameters
+    ----------
+    diff : array, shape (n_demos, n_demos, n_framings)
+
+    Returns
+    -------
+    w : array, shape (n_demos, n_framings)
+    """
+    n, _, n_framings = diff.shape
+    inv = 1.0 / np.maximum(diff, 1e-12)
+    inv[np.arange(n), np.arange(n), :] = 0.0
+    s = inv.sum(axis=1)
+    total = s.sum(axis=1, keepdims=True)
+    if preference == "printed":
+        return s / (n_framings * total)
+    if preference == "mean_one":
+        return n_framings * s / total
+    raise ValueError(f"unknown framing preference {preference!r}")
+
+
+def framing_factors(preference: np.ndarray, push: str = "printed") -> np.ndarray:
+    """Pull and push factors between demonstrations ``m`` and ``n``, per framing (II-C).
+
+    Parameters
+    ----------
+    preference : array, shape (n_demos, n_framings)
+        ``W_mf``.
+    push : {"printed", "inverted"}
+
+    Returns
+    -------
+    factor : array, shape (n_demos, n_demos, n_framings)
+        1 where neither demonstration prefers the framing (no update).
+    """
+    wm = preference[:, None, :]
+    wn = preference[None, :, :]
+    both = (wm > 1) & (wn > 1)
+    m_only = (wm > 1) & (wn < 1)
+    n_only = (wm < 1) & (wn > 1)
+    if push == "printed":
+        m_only_factor, n_only_factor = wm / wn, wn / wm
+    elif push == "inverted":
+        m_only_factor, n_only_factor = wn / wm, wm / wn
+    else:
+        raise ValueError(f"unknown push rule {push!r}")
+    factor = np.ones(np.broadcast_shapes(wm.shape, wn.shape))
+    factor = np.where(both, wm * wn, factor)
+    factor = np.where(m_only, m_only_factor, factor)
+    return np.where(n_only, n_only_factor, factor)
+
+
+def framing_update(
+    m: np.ndarray, m_old: np.ndarray, preference: np.ndarray, push: str, floor: float, strength: float = 1.0
+) -> np.ndarray:
+    """The framing-similarity update (II-C), for every ``m``, ``t``, ``n != m`` and framing.
+
+    Parameters
+    ----------
+    m : array, shape (n_demos, n_candidates)
+        Memberships after the policy update.
+    m_old : array, shape (n_demos, n_candidates)
+        ``M_s``.
+    preference : array, shape (n_demos, n_framings)
+    push : {"printed", "inverted"}
+    floor : float
+    strength : float
+        Exponent applied to every factor (1 as printed).
+    """
+    factor = framing_factors(preference, push) ** strength  # (m, n, f)
+    log_m = np.log(m)
+    for f in range(factor.shape[2]):
+        log_m = _log_pairwise_update(log_m, m_old, factor[:, :, f, None])
+    return floor_and_normalize(np.exp(log_m - log_m.max(axis=1, keepdims=True)), floor)
+
+
+# --------------------------------------------------------------------- few tasks and the step
+
+
+def few_tasks_update(m: np.ndarray, floor: float) -> np.ndarray:
+    """Preferring few tasks: ``m_it <- m_it (sum_k m_kt)^2`` (II-C)."""
+    return floor_and_normalize(m * m.sum(axis=0, keepdims=True) ** 2, floor)
+
+
+def grouping_step(
+    m_old: np.ndarray, diff: np.ndarray, preference: np.ndarray, config: GroupingConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step ``M_s -> M_{s+1}`` of the grouping (II-C).
+
+    Parameters
+    ----------
+    m_old : array, shape (n_demos, n_candidates)
+    diff : array, shape (n_demos, n_demos, n_framings)
+    preference : array, shape (n_demos, n_framings)
+    config : GroupingConfig
+
+    Returns
+    -------
+    memberships : array, shape (n_demos, n_candidates)
+    tension : array, shape (n_candidates,)
+    """
+    m, tension = policy_update(m_old, diff.min(axis=2), config.floor)
+    m = framing_update(m, m_old, preference, config.push, config.floor, config.framing_strength)
+    m = few_tasks_update(m, config.floor)
+    mixed = config.mix * m_old + (1 - config.mix) * m
+    return floor_and_normalize(mixed, config.floor), tension
+
+
+def task_framings(memberships: np.ndarray, diff: np.ndarray, tasks: np.ndarray) -> np.ndarray:
+    """Framing of each task: ``argmin_f sum_m sum_{n != m} diff_mnf m_mt m_nt`` (II-C).
+
+    Returns
+    -------
+    framings : array of int, shape (n_tasks,)
+    """
+    m = memberships[:, tasks]  # (n_demos, n_tasks)
+    off = diff.copy()
+    n = len(diff)
+    off[np.arange(n), np.arange(n), :] = 0.0
+    cost = np.einsum("mt,mnf,nt->tf", m, off, m)
+    return np.argmin(cost, axis=1)
+
+
+def group(
+    demonstrations: Sequence[Demonstration],
+    config: GroupingConfig,
+    rng: np.random.Generator,
+    observer: Callable[[GroupingState], None] | None = None,
+    n_candidates: int | None = None,
+) -> GroupingResult:
+    """Group demonstrations into tasks and find each task's framing (II-C).
+
+    Parameters
+    ----------
+    demonstrations : sequence of Demonstration
+    config : GroupingConfig
+    rng : numpy.random.Generator
+        Draws the initial memberships.
+    observer : callable, optional
+        Called with a :class:`GroupingState` at step 0 and after every step.
+    n_candidates : int, optional
+        Candidate tasks; as many as demonstrations by default (II-C).
+    """
+    n = len(demonstrations)
+    if n < 2:
+        raise ValueError(f"grouping needs at least 2 demonstrations, got {n}")
+    n_candidates = n if n_candidates is None else n_candidates
+    diff = policy_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points)
+    preference = framing_preference(diff, config.preference)
+    m = initial_memberships(n, n_candidates, config.floor, rng)
+    history = [GroupingState(0, m, np.zeros(n_candidates), m.sum(axis=0), preference)]
+    if observer is not None:
+        observer(history[-1])
+    for step in range(1, config.steps + 1):
+        m, tension = grouping_step(m, diff, preference, config)
+        history.append(GroupingState(step, m, tension, m.sum(axis=0), preference))
+        if observer is not None:
+            observer(history[-1])
+    tasks = np.flatnonzero((m > 0.5).any(axis=0))
+    if len(tasks) == 0:
+        tasks = np.unique(np.argmax(m, axis=1))
+    labels = np.argmax(m[:, tasks], axis=1)
+    return GroupingResult(m, tasks, labels, task_framings(m, diff, tasks), diff, history)

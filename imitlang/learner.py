@@ -1,0 +1,198 @@
+"""The learner: what it holds, what it has found, and how it acts.
+
+A thin stateful class over the pure functions of :mod:`imitlang.grouping`,
+:mod:`imitlang.selection` and :mod:`imitlang.ilogmr`. It never sees a task
+label. The services wire it to the bus; a recorder observes it through the
+grouping observer. Two variants are named: ``paper`` (the printed equations)
+and ``default`` (the project's measured choice; ``docs/algorithm.md`` gives
+every departure and its evidence).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+
+from .demonstration import Demonstration
+from .framing import FRAMINGS, Framing
+from .grouping import GroupingConfig, GroupingResult, GroupingState, group
+from .ilogmr import ILOGMR
+from .selection import TaskRegions, fit_task_regions, log_relevance, speech_relevance
+
+__all__ = ["LearnerConfig", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config"]
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Everything the learner's behaviour depends on.
+
+    Attributes
+    ----------
+    name : str
+        The variant's name, for outputs.
+    grouping : GroupingConfig
+    variance_floor : float
+        Task-region variances are at least this fraction of the pooled
+        variance of their dimension (II-D; 0 as printed).
+    n_neighbours, n_components : int
+        N and M of ILO-GMR (II-E).
+    speech_relevance_threshold : float
+        Speech counts as a trigger of a task when :func:`speech_relevance`
+        exceeds this (nats; ``log 2`` means the task's speech spread is under
+        half the spread of all sounds heard).
+    """
+
+    name: str
+    grouping: GroupingConfig
+    variance_floor: float
+    n_neighbours: int = 30
+    n_components: int = 2
+    speech_relevance_threshold: float = float(np.log(2.0))
+
+
+VARIANTS: dict[str, LearnerConfig] = {
+    "paper": LearnerConfig(
+        name="paper",
+        grouping=GroupingConfig(
+            framings=FRAMINGS, velocity_weight=1.0, compare_points=10, preference="printed", push="printed"
+        ),
+        variance_floor=0.0,
+    ),
+    "default": LearnerConfig(
+        name="default",
+        grouping=GroupingConfig(
+            framings=FRAMINGS[:2],
+            velocity_weight=5.0,
+            compare_points=30,
+            preference="mean_one",
+            push="inverted",
+            framing_strength=0.2,
+        ),
+        variance_floor=0.05,
+    ),
+}
+
+
+def learner_config(variant: str) -> LearnerConfig:
+    """The configuration of a named variant."""
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; known: {sorted(VARIANTS)}")
+    return VARIANTS[variant]
+
+
+@dataclass(frozen=True)
+class LearnedTask:
+    """A task the learner found.
+
+    Attributes
+    ----------
+    index : int
+        Position in :attr:`Learner.tasks`.
+    column : int
+        Candidate column of the membership matrix.
+    members : array of int
+        Demonstrations assigned to the task.
+    framing : Framing
+    speech_relevance : float
+        Nats; see :func:`imitlang.selection.speech_relevance`.
+    speech_triggers : bool
+    """
+
+    index: int
+    column: int
+    members: np.ndarray
+    framing: Framing
+    speech_relevance: float
+    speech_triggers: bool
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The task chosen for a scene (II-D).
+
+    Attributes
+    ----------
+    task : int
+    framing : Framing
+    log_scores : array, shape (n_tasks,)
+        ``log R_t`` of every task.
+    """
+
+    task: int
+    framing: Framing
+    log_scores: np.ndarray
+
+
+@dataclass
+class Learner:
+    """Holds demonstrations, groups them, selects and reproduces tasks.
+
+    Parameters
+    ----------
+    config : LearnerConfig
+    rng : numpy.random.Generator
+        Initial memberships and EM starts.
+    """
+
+    config: LearnerConfig
+    rng: np.random.Generator
+    demonstrations: list[Demonstration] = field(default_factory=list)
+    grouping: GroupingResult | None = None
+    tasks: list[LearnedTask] = field(default_factory=list)
+    regions: TaskRegions | None = None
+
+    def add_demonstration(self, demonstration: Demonstration) -> None:
+        """Store a demonstration; the speech vectors of all must have one length."""
+        if self.demonstrations and len(demonstration.speech) != len(self.demonstrations[0].speech):
+            raise ValueError(
+                f"speech vector of length {len(demonstration.speech)}, earlier demonstrations have "
+                f"{len(self.demonstrations[0].speech)}"
+            )
+        self.demonstrations.append(demonstration)
+
+    @property
+    def n_speech(self) -> int:
+        return len(self.demonstrations[0].speech) if self.demonstrations else 0
+
+    def learn(self, observer: Callable[[GroupingState], None] | None = None) -> GroupingResult:
+        """Group the demonstrations, find each task's framing and region."""
+        result = group(self.demonstrations, self.config.grouping, self.rng, observer)
+        contexts = np.array([d.context for d in self.demonstrations])
+        regions = fit_task_regions(contexts, result.labels, result.n_tasks, self.config.variance_floor)
+        relevance = speech_relevance(regions, slice(4, None))
+        self.grouping = result
+        self.regions = regions
+        self.tasks = [
+            LearnedTask(
+                index=t,
+                column=int(result.tasks[t]),
+                members=np.flatnonzero(result.labels == t),
+                framing=self.config.grouping.framings[result.framings[t]],
+                speech_relevance=float(relevance[t]),
+                speech_triggers=bool(relevance[t] > self.config.speech_relevance_threshold),
+            )
+            for t in range(result.n_tasks)
+        ]
+        return result
+
+    def select(self, context: np.ndarray) -> Selection:
+        """The task to reproduce in a scene with this context (II-D)."""
+        if self.regions is None:
+            raise RuntimeError("the learner has not grouped its demonstrations yet")
+        scores = log_relevance(self.regions, context)
+        t = int(np.argmax(scores))
+        return Selection(t, self.tasks[t].framing, scores)
+
+    def policy(self, task: int) -> ILOGMR:
+        """ILO-GMR over the data of ``task`` in its framing (II-E)."""
+        learned = self.tasks[task]
+        return ILOGMR(
+            [self.demonstrations[i] for i in learned.members],
+            learned.framing,
+            self.config.grouping.velocity_weight,
+            self.rng,
+            n_neighbours=self.config.n_neighbours,
+            n_components=self.config.n_components,
+        )

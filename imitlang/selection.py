@@ -1,0 +1,119 @@
+"""Task regions and task selection (paper, section II-D).
+
+Each task found by the grouping gets, in every context dimension ``d``, a
+Gaussian with the mean ``mu_dt`` and variance ``sigma_dt^2`` of its members'
+data. In a new scene the relevance score of a task is the product of these
+densities at the current context, ``R_t = p_1t * ... * p_dt``; the task with
+the highest score is reproduced. Products of densities under- and overflow,
+so the score is computed as a sum of log densities.
+
+The context of a demonstration is the situation in which it started: the
+hand's start position, the object's position and the speech vector (see
+:func:`imitlang.demonstration.context_vector`). A dimension in which a task's
+members agree closely (a narrow Gaussian) is one that triggers the task; that
+is how the learner finds, unaided, that speech matters for some tasks and not
+for others (:func:`speech_relevance`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["TaskRegions", "fit_task_regions", "log_relevance", "select_task", "speech_relevance"]
+
+
+@dataclass(frozen=True)
+class TaskRegions:
+    """Per-task Gaussians over the context dimensions.
+
+    Attributes
+    ----------
+    means : array, shape (n_tasks, n_context)
+    variances : array, shape (n_tasks, n_context)
+    pooled_variance : array, shape (n_context,)
+        Variance of each context dimension over all demonstrations.
+    """
+
+    means: np.ndarray
+    variances: np.ndarray
+    pooled_variance: np.ndarray
+
+    @property
+    def n_tasks(self) -> int:
+        return len(self.means)
+
+
+def fit_task_regions(
+    contexts: np.ndarray, labels: np.ndarray, n_tasks: int, variance_floor: float = 0.0
+) -> TaskRegions:
+    """Mean and variance of each context dimension for each task (II-D).
+
+    Parameters
+    ----------
+    contexts : array, shape (n_demos, n_context)
+    labels : array of int, shape (n_demos,)
+        Task of each demonstration, in ``0 .. n_tasks - 1``.
+    n_tasks : int
+    variance_floor : float
+        Each variance is at least this fraction of the dimension's pooled
+        variance (0 reproduces the printed text, which has no floor; a tiny
+        absolute floor always keeps densities finite).
+
+    Returns
+    -------
+    regions : TaskRegions
+    """
+    contexts = np.asarray(contexts, dtype=float)
+    pooled = np.var(contexts, axis=0)
+    means = np.zeros((n_tasks, contexts.shape[1]))
+    variances = np.zeros_like(means)
+    for t in range(n_tasks):
+        rows = contexts[labels == t]
+        if len(rows) == 0:
+            raise ValueError(f"task {t} has no member demonstrations")
+        means[t] = rows.mean(axis=0)
+        variances[t] = rows.var(axis=0)
+    variances = np.maximum(variances, variance_floor * pooled)
+    variances = np.maximum(variances, 1e-12 * (pooled + 1e-12))
+    return TaskRegions(means, variances, pooled)
+
+
+def log_relevance(regions: TaskRegions, context: np.ndarray) -> np.ndarray:
+    """``log R_t = sum_d log N(s_d; mu_dt, sigma_dt^2)`` for each task (II-D).
+
+    Parameters
+    ----------
+    regions : TaskRegions
+    context : array, shape (n_context,)
+
+    Returns
+    -------
+    log_score : array, shape (n_tasks,)
+    """
+    context = np.asarray(context, dtype=float)
+    if context.shape != regions.means.shape[1:]:
+        raise ValueError(f"context must have shape {regions.means.shape[1:]}, got {context.shape}")
+    z2 = (context[None, :] - regions.means) ** 2 / regions.variances
+    return -0.5 * np.sum(z2 + np.log(2 * np.pi * regions.variances), axis=1)
+
+
+def select_task(regions: TaskRegions, context: np.ndarray) -> int:
+    """Index of the task with the highest relevance score in ``context``."""
+    return int(np.argmax(log_relevance(regions, context)))
+
+
+def speech_relevance(regions: TaskRegions, speech_dims: slice | np.ndarray) -> np.ndarray:
+    """How strongly speech triggers each task, in nats.
+
+    Half the mean log ratio of the pooled variance to the task's variance over
+    the speech dimensions: 0 when the task's members heard sounds as varied as
+    all sounds heard, large when they all heard the same word.
+
+    Returns
+    -------
+    relevance : array, shape (n_tasks,)
+    """
+    ratio = regions.pooled_variance[speech_dims][None, :] / regions.variances[:, speech_dims]
+    return 0.5 * np.mean(np.log(ratio), axis=1)

@@ -1,0 +1,253 @@
+"""Speech prototypes: k-medoids with DTW, and the static speech vector.
+
+"k-means with DTW" (paper II-A) has no plain mean for sequences of
+different lengths; its exact form is k-medoids: the clusters are found by
+k-medoids over the DTW distance matrix, each cluster's medoid being the
+sampled sound with the least total DTW distance to its cluster.
+
+The prototype of a cluster is then, by default, the DTW barycentre (DBA,
+the "mean" of k-means under DTW) of the cluster's sounds, started from the
+medoid (``prototype="barycenter"``); ``prototype="medoid"`` keeps the medoid
+sound itself. Measured on FSDD (environment from speakers jackson+nicolas,
+utterances of theo+yweweler), the barycentre identified the word of 0.93 of
+the utterances against 0.84 for the medoid: one speaker's single recording
+is a poor template for another speaker, an average over the cluster is not.
+
+The static speech vector of a sound is its similarity to each prototype,
+
+    s_j = exp(-d_j / scale),
+
+with d_j the DTW distance to prototype j and ``scale`` the median DTW
+distance between two environment sounds. Why this similarity: it is 1 for a
+sound identical to a prototype and decreases monotonically towards 0; it is
+bounded, so a very far sound (e.g. silence against a word) cannot dominate a
+Gaussian relevance score; and dividing by the environment's own median
+distance makes it unit-free, independent of the MFCC scale and of the source
+(synthesized or recorded), with "typical distance" mapped to exp(-1) = 0.37.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dtw import dtw_barycenter, dtw_to_many, pairwise_dtw
+from .mfcc import mfcc_trajectory
+
+
+def _init_plusplus(distances, k, rng):
+    """k-medoids++ seeding: first medoid uniform, next ones with probability ~ d^2."""
+    n = distances.shape[0]
+    medoids = [int(rng.integers(n))]
+    for _ in range(1, k):
+        d2 = distances[:, medoids].min(axis=1) ** 2
+        total = d2.sum()
+        if total <= 0:
+            rest = np.setdiff1d(np.arange(n), medoids)
+            medoids.append(int(rng.choice(rest)))
+        else:
+            medoids.append(int(rng.choice(n, p=d2 / total)))
+    return np.array(medoids)
+
+
+def _kmedoids_once(distances, medoids, max_iter):
+    """Alternate assignment and medoid update until stable."""
+    for _ in range(max_iter):
+        labels = np.argmin(distances[:, medoids], axis=1)
+        labels[medoids] = np.arange(len(medoids))
+        new = medoids.copy()
+        for c in range(len(medoids)):
+            members = np.flatnonzero(labels == c)
+            within = distances[np.ix_(members, members)].sum(axis=1)
+            new[c] = members[np.argmin(within)]
+        if np.array_equal(np.sort(new), np.sort(medoids)):
+            medoids = new
+            break
+        medoids = new
+    labels = np.argmin(distances[:, medoids], axis=1)
+    labels[medoids] = np.arange(len(medoids))
+    cost = distances[np.arange(len(labels)), medoids[labels]].sum()
+    return medoids, labels, float(cost)
+
+
+def kmedoids(distances, k=3, *, rng, n_restarts=10, max_iter=100):
+    """k-medoids clustering over a precomputed distance matrix.
+
+    Parameters
+    ----------
+    distances : array, shape (n, n)
+        Symmetric, non-negative, zero diagonal.
+    k : int, default 3
+        Number of clusters, 1 <= k <= n.
+    rng : numpy.random.Generator
+        Source of the random initialisations.
+    n_restarts : int, default 10
+        Number of k-medoids++ initialisations; the lowest total cost wins.
+    max_iter : int, default 100
+        Iterations per restart.
+
+    Returns
+    -------
+    medoids : array, shape (k,), int
+        Indices of the medoids, sorted ascending (a canonical order, so that
+        equal clusterings from different seeds are equal arrays).
+    labels : array, shape (n,), int
+        Cluster of each item, index into ``medoids``.
+    cost : float
+        Sum of each item's distance to its medoid.
+    """
+    d = np.asarray(distances, dtype=np.float64)
+    if d.ndim != 2 or d.shape[0] != d.shape[1]:
+        raise ValueError(f"distances must be a square (n, n) matrix, got shape {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise ValueError("distances contain NaN or infinite values")
+    n = d.shape[0]
+    if not 1 <= k <= n:
+        raise ValueError(f"k must be between 1 and the number of items ({n}), got {k}")
+    best = None
+    for _ in range(max(1, n_restarts)):
+        result = _kmedoids_once(d, _init_plusplus(d, k, rng), max_iter)
+        if best is None or result[2] < best[2] - 1e-12:
+            best = result
+    medoids, labels, cost = best
+    order = np.argsort(medoids)
+    relabel = np.empty(k, dtype=int)
+    relabel[order] = np.arange(k)
+    return medoids[order], relabel[labels], cost
+
+
+def similarity(distances, scale):
+    """Similarity exp(-d / scale).
+
+    Parameters
+    ----------
+    distances : array, shape (...)
+    scale : float, > 0
+
+    Returns
+    -------
+    similarity : array, shape (...), values in (0, 1]
+    """
+    return np.exp(-np.asarray(distances, dtype=np.float64) / scale)
+
+
+@dataclass
+class SpeechEncoder:
+    """Learns k prototype sounds and encodes sounds as (k,) similarity vectors.
+
+    Parameters
+    ----------
+    k : int, default 3
+        Number of prototypes (paper: 3).
+    n_mfcc : int, default 13
+    n_restarts : int, default 10
+        k-medoids restarts.
+    prototype : {"barycenter", "medoid"}, default "barycenter"
+        Prototype of a cluster: DTW barycentre of its sounds (started at the
+        medoid) or the medoid sound itself.
+    n_dba_iter : int, default 3
+        DTW barycentre iterations.
+
+    Attributes (after ``fit``)
+    --------------------------
+    prototypes_ : list of k arrays, each (n_frames_j, n_mfcc)
+        MFCC trajectories of the prototypes (barycentres or medoids).
+    prototype_sounds_ : list of k Sound
+        The medoid sounds.
+    prototype_indices_ : array, shape (k,)
+        Index of each medoid in the fitted sample.
+    labels_ : array, shape (n_sounds,)
+        Cluster of each fitted sound.
+    scale_ : float
+        Median pairwise DTW distance of the fitted sample.
+    distances_ : array, shape (n_sounds, n_sounds)
+        The pairwise DTW distances of the fitted sample.
+    """
+
+    k: int = 3
+    n_mfcc: int = 13
+    n_restarts: int = 10
+    prototype: str = "barycenter"
+    n_dba_iter: int = 3
+
+    def __post_init__(self):
+        if self.prototype not in ("barycenter", "medoid"):
+            raise ValueError(f"prototype must be 'barycenter' or 'medoid', got {self.prototype!r}")
+        if int(self.k) < 1:
+            raise ValueError(f"k must be >= 1, got {self.k}")
+
+    def trajectory(self, sound):
+        """MFCC trajectory (n_frames, n_mfcc) of a :class:`~imitlang.speech.sources.Sound`."""
+        return mfcc_trajectory(sound.wave, sound.sample_rate, self.n_mfcc)
+
+    def fit(self, sounds, rng=None):
+        """Find k prototypes among the sampled environment sounds.
+
+        Parameters
+        ----------
+        sounds : sequence of Sound, length n >= k
+        rng : numpy.random.Generator, optional
+            For the k-medoids initialisations; ``None`` means
+            ``numpy.random.default_rng(0)`` (deterministic).
+
+        Returns
+        -------
+        self : SpeechEncoder
+        """
+        sounds = list(sounds)
+        if len(sounds) < self.k:
+            raise ValueError(f"need at least k={self.k} sounds to fit, got {len(sounds)}")
+        if rng is None:
+            rng = np.random.default_rng(0)
+        trajectories = [self.trajectory(s) for s in sounds]
+        d = pairwise_dtw(trajectories)
+        medoids, labels, _ = kmedoids(d, self.k, rng=rng, n_restarts=self.n_restarts)
+        off = d[np.triu_indices(len(sounds), 1)]
+        scale = float(np.median(off)) if off.size else 0.0
+        self.scale_ = scale if scale > 0 else 1.0
+        self.distances_ = d
+        self.prototype_indices_ = medoids
+        self.labels_ = labels
+        if self.prototype == "medoid":
+            self.prototypes_ = [trajectories[i] for i in medoids]
+        else:
+            self.prototypes_ = [
+                dtw_barycenter([trajectories[i] for i in np.flatnonzero(labels == c)],
+                               trajectories[m], self.n_dba_iter)
+                for c, m in enumerate(medoids)]
+        self.prototype_sounds_ = [sounds[i] for i in medoids]
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, "prototypes_"):
+            raise RuntimeError("SpeechEncoder is not fitted: call fit(sounds, rng) first")
+
+    def distances(self, sound):
+        """DTW distances of a sound to the k prototypes, shape (k,)."""
+        self._check_fitted()
+        return dtw_to_many(self.trajectory(sound), self.prototypes_)
+
+    def encode(self, sound):
+        """Static speech vector of a sound.
+
+        Parameters
+        ----------
+        sound : Sound
+
+        Returns
+        -------
+        vector : array, shape (k,)
+            ``exp(-d_j / scale_)`` for each prototype j, in (0, 1].
+        """
+        return similarity(self.distances(sound), self.scale_)
+
+    def encode_many(self, sounds):
+        """Static speech vectors, shape (n_sounds, k)."""
+        self._check_fitted()
+        sounds = list(sounds)
+        if not sounds:
+            return np.zeros((0, self.k))
+        return np.stack([self.encode(s) for s in sounds])
+
+    def nearest_prototype(self, sound):
+        """Index (0..k-1) of the most similar prototype."""
+        return int(np.argmin(self.distances(sound)))
