@@ -11,12 +11,15 @@ The trajectory is made speaker- and loudness-independent by
   below the loudest frame (the word, not the room around it);
 * dropping c0 (overall log energy), so loudness does not matter.
 
-Cepstral mean normalisation (subtracting each coefficient's mean over the
-utterance) is available but off by default: measured on FSDD with prototypes
-from two speakers and utterances from two others it *lowered* word
-identification (0.77 vs 0.84 with medoid prototypes, 0.88 vs 0.92 with
-barycentre prototypes), and it makes silence the centre of every word
-(a zero trajectory), so silence became a k-medoids prototype.
+* normalising each coefficient to zero mean and unit variance over the
+  utterance (CMVN).
+
+CMVN was chosen by measuring the whole unsupervised pipeline (50
+environment sounds -> k-medoids -> nearest prototype, 4 seeds): synthesized
+speech 0.95 with CMVN, 0.84 with mean normalisation only, 0.75 with none;
+FSDD held-out speakers 0.63 with CMVN, 0.44 mean only, 0.77 none. The
+synthesizer is the default source, so CMVN is the default; see
+docs/speech.md for the open FSDD gap.
 
 Silence is a sound like any other: an empty, very short, all-zero or
 near-zero wave gives a valid trajectory of at least :data:`MIN_FRAMES` frames
@@ -112,7 +115,7 @@ def _trim_frames(log_energy, top_db):
 
 
 def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
-                    mean_normalise=False, trim=True, top_db=30.0):
+                    mean_normalise=True, variance_normalise=True, trim=True, top_db=30.0):
     """MFCC trajectory of a sound wave.
 
     Parameters
@@ -125,8 +128,11 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
         Number of coefficients returned (c1..c13 when ``drop_c0``).
     drop_c0 : bool, default True
         Leave out c0 (log energy): makes the trajectory loudness-invariant.
-    mean_normalise : bool, default False
+    mean_normalise : bool, default True
         Subtract each coefficient's mean over the (trimmed) utterance.
+    variance_normalise : bool, default True
+        Divide each coefficient by its standard deviation over the utterance
+        (after mean normalisation; constant coefficients are left at 0).
     trim : bool, default True
         Drop leading/trailing frames more than ``top_db`` below the loudest
         frame. Silent waves (loudest frame RMS below :data:`SILENCE_RMS`)
@@ -171,4 +177,7 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
         cc = cc[:, 1:]
     if mean_normalise:
         cc = cc - cc.mean(axis=0, keepdims=True)
+    if variance_normalise:
+        std = cc.std(axis=0, keepdims=True)
+        cc = np.where(std > 1e-8, cc / np.maximum(std, 1e-8), 0.0)
     return np.ascontiguousarray(cc, dtype=np.float64)
