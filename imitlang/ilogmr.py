@@ -118,5 +118,8 @@ class ILOGMR:
             mean = self.outputs[neighbours, :2].mean(axis=0)
             norm = max(np.hypot(*mean), 1e-12)
             out[:2] = mean
-        amplitude = float(np.clip(out[2], 0.0, self.outputs[neighbours, 2].max()))
+        # GMR is locally linear and extrapolates; keep the step within what the
+        # local data did, so that the hand neither stalls nor jumps.
+        local_amplitude = self.outputs[neighbours, 2]
+        amplitude = float(np.clip(out[2], local_amplitude.min(), local_amplitude.max()))
         return LocalPrediction(out[:2] / norm, amplitude, neighbours)

@@ -19,7 +19,7 @@ from .demonstration import Demonstration
 from .framing import FRAMINGS, Framing
 from .grouping import GroupingConfig, GroupingResult, GroupingState, group
 from .ilogmr import ILOGMR
-from .selection import TaskRegions, fit_task_regions, log_relevance, speech_relevance
+from .selection import TaskRegions, fit_task_regions, log_relevance, speech_relevance, speech_switch_fraction
 
 __all__ = ["LearnerConfig", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config"]
 
@@ -36,20 +36,24 @@ class LearnerConfig:
     variance_floor : float
         Task-region variances are at least this fraction of the pooled
         variance of their dimension (II-D; 0 as printed).
+    variance_prior : float
+        Pseudo-count of the shrinkage of task-region variances towards the
+        pooled variance (:func:`imitlang.selection.fit_task_regions`; 0 as printed).
     n_neighbours, n_components : int
         N and M of ILO-GMR (II-E).
-    speech_relevance_threshold : float
-        Speech counts as a trigger of a task when :func:`speech_relevance`
-        exceeds this (nats; ``log 2`` means the task's speech spread is under
-        half the spread of all sounds heard).
+    speech_switch_threshold : float
+        Speech counts as a trigger of a task when other sounds heard make the
+        learner select another task in that task's typical scene more often
+        than this (:func:`imitlang.selection.speech_switch_fraction`).
     """
 
     name: str
     grouping: GroupingConfig
     variance_floor: float
+    variance_prior: float = 0.0
     n_neighbours: int = 30
     n_components: int = 2
-    speech_relevance_threshold: float = float(np.log(2.0))
+    speech_switch_threshold: float = 0.25
 
 
 VARIANTS: dict[str, LearnerConfig] = {
@@ -71,6 +75,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             framing_strength=0.2,
         ),
         variance_floor=0.05,
+        variance_prior=2.0,
     ),
 }
 
@@ -96,6 +101,9 @@ class LearnedTask:
         Demonstrations assigned to the task.
     framing : Framing
     speech_relevance : float
+        Fraction of other sounds that change the selection in this task's
+        scene; see :func:`imitlang.selection.speech_switch_fraction`.
+    speech_concentration : float
         Nats; see :func:`imitlang.selection.speech_relevance`.
     speech_triggers : bool
     """
@@ -105,6 +113,7 @@ class LearnedTask:
     members: np.ndarray
     framing: Framing
     speech_relevance: float
+    speech_concentration: float
     speech_triggers: bool
 
 
@@ -160,8 +169,12 @@ class Learner:
         """Group the demonstrations, find each task's framing and region."""
         result = group(self.demonstrations, self.config.grouping, self.rng, observer)
         contexts = np.array([d.context for d in self.demonstrations])
-        regions = fit_task_regions(contexts, result.labels, result.n_tasks, self.config.variance_floor)
-        relevance = speech_relevance(regions, slice(4, None))
+        regions = fit_task_regions(
+            contexts, result.labels, result.n_tasks, self.config.variance_floor, self.config.variance_prior
+        )
+        speech = slice(4, None)
+        concentration = speech_relevance(regions, speech)
+        relevance = speech_switch_fraction(regions, contexts, result.labels, speech)
         self.grouping = result
         self.regions = regions
         self.tasks = [
@@ -171,7 +184,8 @@ class Learner:
                 members=np.flatnonzero(result.labels == t),
                 framing=self.config.grouping.framings[result.framings[t]],
                 speech_relevance=float(relevance[t]),
-                speech_triggers=bool(relevance[t] > self.config.speech_relevance_threshold),
+                speech_concentration=float(concentration[t]),
+                speech_triggers=bool(relevance[t] > self.config.speech_switch_threshold),
             )
             for t in range(result.n_tasks)
         ]

@@ -12,7 +12,7 @@ hand's start position, the object's position and the speech vector (see
 :func:`imitlang.demonstration.context_vector`). A dimension in which a task's
 members agree closely (a narrow Gaussian) is one that triggers the task; that
 is how the learner finds, unaided, that speech matters for some tasks and not
-for others (:func:`speech_relevance`).
+for others (:func:`speech_switch_fraction`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["TaskRegions", "fit_task_regions", "log_relevance", "select_task", "speech_relevance"]
+__all__ = [
+    "TaskRegions",
+    "fit_task_regions",
+    "log_relevance",
+    "select_task",
+    "speech_relevance",
+    "speech_switch_fraction",
+]
 
 
 @dataclass(frozen=True)
@@ -46,7 +53,11 @@ class TaskRegions:
 
 
 def fit_task_regions(
-    contexts: np.ndarray, labels: np.ndarray, n_tasks: int, variance_floor: float = 0.0
+    contexts: np.ndarray,
+    labels: np.ndarray,
+    n_tasks: int,
+    variance_floor: float = 0.0,
+    variance_prior: float = 0.0,
 ) -> TaskRegions:
     """Mean and variance of each context dimension for each task (II-D).
 
@@ -60,6 +71,13 @@ def fit_task_regions(
         Each variance is at least this fraction of the dimension's pooled
         variance (0 reproduces the printed text, which has no floor; a tiny
         absolute floor always keeps densities finite).
+    variance_prior : float
+        Pseudo-count ``nu`` of a prior at the pooled variance of the
+        dimension over all demonstrations, ``s_p^2``: a task of ``n`` members
+        gets ``(n s^2 + nu s_p^2) / (n + nu)``. Four
+        demonstrations give variances off by a factor of several by chance; in
+        a dimension that does not matter (the hand's start, in paper2010) that
+        chance alone would decide the selection. 0 as printed.
 
     Returns
     -------
@@ -69,12 +87,15 @@ def fit_task_regions(
     pooled = np.var(contexts, axis=0)
     means = np.zeros((n_tasks, contexts.shape[1]))
     variances = np.zeros_like(means)
+    counts = np.bincount(labels, minlength=n_tasks)
+    if np.any(counts[:n_tasks] == 0):
+        raise ValueError(f"tasks {np.flatnonzero(counts[:n_tasks] == 0).tolist()} have no member demonstrations")
     for t in range(n_tasks):
         rows = contexts[labels == t]
-        if len(rows) == 0:
-            raise ValueError(f"task {t} has no member demonstrations")
         means[t] = rows.mean(axis=0)
         variances[t] = rows.var(axis=0)
+    n = counts[:n_tasks, None]
+    variances = (n * variances + variance_prior * pooled) / (n + variance_prior)
     variances = np.maximum(variances, variance_floor * pooled)
     variances = np.maximum(variances, 1e-12 * (pooled + 1e-12))
     return TaskRegions(means, variances, pooled)
@@ -117,3 +138,42 @@ def speech_relevance(regions: TaskRegions, speech_dims: slice | np.ndarray) -> n
     """
     ratio = regions.pooled_variance[speech_dims][None, :] / regions.variances[:, speech_dims]
     return 0.5 * np.mean(np.log(ratio), axis=1)
+
+
+def speech_switch_fraction(
+    regions: TaskRegions, contexts: np.ndarray, labels: np.ndarray, speech_dims: slice
+) -> np.ndarray:
+    """Whether what is said decides each task, measured by the learner's own selection.
+
+    For task ``t``, place the learner in ``t``'s typical scene (the mean of
+    its members' context) and let it hear, one at a time, each sound heard
+    during the demonstrations of the *other* tasks. The fraction of those
+    sounds for which it would no longer select ``t`` says how much speech
+    triggers ``t``: near 0 when the scene alone decides (speech ignored),
+    large when another word makes it do something else.
+
+    Parameters
+    ----------
+    regions : TaskRegions
+    contexts : array, shape (n_demos, n_context)
+    labels : array of int, shape (n_demos,)
+    speech_dims : slice
+        The speech dimensions of the context.
+
+    Returns
+    -------
+    fraction : array, shape (n_tasks,)
+    """
+    contexts = np.asarray(contexts, dtype=float)
+    out = np.zeros(regions.n_tasks)
+    for t in range(regions.n_tasks):
+        others = contexts[labels != t]
+        if len(others) == 0:
+            continue
+        switched = 0
+        for sound in others[:, speech_dims]:
+            scene = regions.means[t].copy()
+            scene[speech_dims] = sound
+            switched += select_task(regions, scene) != t
+        out[t] = switched / len(others)
+    return out

@@ -1,0 +1,52 @@
+"""The label-derived speech ablation (``--speech oracle``).
+
+Not the paper's learner: it replaces hearing with a noisy similarity to the
+true word. Every output made with it says so. The speech vector has one
+dimension per trigger word: about 0.9 for the word spoken, about 0.2
+otherwise, plus Gaussian noise. Any other word is a random sound: its
+similarities are drawn uniformly in [0.1, 0.6].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["OracleHearing"]
+
+
+class OracleHearing:
+    """Speech vectors made from the true words.
+
+    Parameters
+    ----------
+    trigger_words : list of str
+    noise : float
+        Standard deviation of the Gaussian noise on every similarity.
+    """
+
+    def __init__(self, trigger_words: list[str], noise: float = 0.05) -> None:
+        self.trigger_words = list(trigger_words)
+        self.noise = noise
+
+    @property
+    def n_speech(self) -> int:
+        return max(len(self.trigger_words), 1)
+
+    def hear(self, word: str | None, rng: np.random.Generator) -> np.ndarray:
+        """Speech vector of an utterance of ``word`` (None: some other word), shape (k,)."""
+        if word is None:
+            return rng.uniform(0.1, 0.6, self.n_speech)
+        v = np.full(self.n_speech, 0.2)
+        if word is not None:
+            if word not in self.trigger_words:
+                raise ValueError(f"oracle knows only the trigger words {self.trigger_words}, not {word!r}")
+            v[self.trigger_words.index(word)] = 0.9
+        return v + rng.normal(0.0, self.noise, self.n_speech)
+
+    def hear_demonstrations(self, words: list[str | None], rng: np.random.Generator) -> np.ndarray:
+        """Speech vectors for the demonstrations, shape (n_demos, k)."""
+        return np.array([self.hear(w, rng) for w in words])
+
+    def description(self) -> dict:
+        return {"kind": "oracle", "ablation": True, "noise": self.noise,
+                "note": "label-derived speech vectors, not audio"}

@@ -1,0 +1,114 @@
+"""MFCC, DTW and k-medoids: pure numerical parts of imitlang.speech."""
+
+import numpy as np
+import pytest
+
+from imitlang.speech import (SpeechEncoder, Sound, dtw_distance, kmedoids, make_silence,
+                             mfcc_trajectory, pairwise_dtw)
+
+
+def _tone_word(rng, sr=16000, stretch=1.0):
+    """A synthetic 'word': three tone segments with noise."""
+    parts = []
+    for f in (300.0, 900.0, 500.0):
+        n = int(0.12 * stretch * sr)
+        t = np.arange(n) / sr
+        parts.append(0.3 * np.sin(2 * np.pi * f * t) + 0.3 * np.sin(2 * np.pi * 2.1 * f * t))
+    w = np.concatenate(parts)
+    return (w + 0.003 * rng.standard_normal(w.size)).astype(np.float32)
+
+
+def test_mfcc_shape_and_rates():
+    rng = np.random.default_rng(0)
+    w = _tone_word(rng)
+    x = mfcc_trajectory(w, 16000)
+    assert x.ndim == 2 and x.shape[1] == 13 and x.shape[0] >= 10
+    assert np.all(np.isfinite(x))
+    import librosa
+    x8 = mfcc_trajectory(librosa.resample(w, orig_sr=16000, target_sr=8000), 8000)
+    assert abs(x8.shape[0] - x.shape[0]) <= 2
+
+
+@pytest.mark.parametrize("wave", [np.zeros(0), np.zeros(5), np.zeros(8000), 1e-7 * np.ones(4000)])
+def test_silence_is_a_valid_trajectory(wave):
+    x = mfcc_trajectory(wave.astype(np.float32), 8000)
+    assert x.shape[1] == 13 and x.shape[0] >= 10 and np.all(np.isfinite(x))
+
+
+def test_bad_waves_rejected():
+    with pytest.raises(ValueError, match="NaN"):
+        mfcc_trajectory(np.array([0.0, np.nan, 0.1]), 8000)
+    with pytest.raises(ValueError, match="one-dimensional"):
+        mfcc_trajectory(np.zeros((2, 100)), 8000)
+    with pytest.raises(ValueError, match="sample_rate"):
+        mfcc_trajectory(np.zeros(100), 0)
+    with pytest.raises(ValueError, match="NaN"):
+        Sound(np.array([np.inf], dtype=np.float32), 8000)
+
+
+def test_dtw_identity_symmetry_and_stretch():
+    rng = np.random.default_rng(1)
+    a = mfcc_trajectory(_tone_word(rng), 16000)
+    b = mfcc_trajectory(_tone_word(rng, stretch=1.4), 16000)
+    c = mfcc_trajectory(rng.standard_normal(8000).astype(np.float32) * 0.1, 16000)
+    assert dtw_distance(a, a) == pytest.approx(0.0, abs=1e-12)
+    assert dtw_distance(a, b) == pytest.approx(dtw_distance(b, a))
+    assert dtw_distance(a, b) < 0.5 * dtw_distance(a, c)
+    d = pairwise_dtw([a, b, c])
+    assert d.shape == (3, 3) and np.allclose(d, d.T) and np.allclose(np.diag(d), 0)
+    with pytest.raises(ValueError, match="feature"):
+        dtw_distance(a, a[:, :5])
+    with pytest.raises(ValueError, match="non-empty"):
+        dtw_distance(a, np.zeros((0, 13)))
+
+
+def _three_cluster_matrix(rng):
+    centres = np.array([[0, 0], [10, 0], [0, 10]])
+    pts = np.concatenate([c + rng.standard_normal((12, 2)) for c in centres])
+    truth = np.repeat(np.arange(3), 12)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    return d, truth
+
+
+def test_kmedoids_finds_obvious_clusters_for_every_seed():
+    d, truth = _three_cluster_matrix(np.random.default_rng(0))
+    results = []
+    for seed in range(5):
+        medoids, labels, cost = kmedoids(d, 3, rng=np.random.default_rng(seed))
+        assert medoids.shape == (3,) and cost > 0
+        # same partition as the truth
+        for c in range(3):
+            assert len(set(truth[labels == c])) == 1
+        results.append(tuple(medoids))
+    assert len(set(results)) == 1
+
+
+def test_kmedoids_bad_input():
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="square"):
+        kmedoids(np.zeros((3, 4)), 2, rng=rng)
+    with pytest.raises(ValueError, match="k must be"):
+        kmedoids(np.zeros((2, 2)), 3, rng=rng)
+
+
+def test_encoder_on_tone_words_and_silence():
+    rng = np.random.default_rng(2)
+    sounds = []
+    for f0, word in ((200.0, "a"), (700.0, "b"), (1500.0, "c")):
+        for i in range(6):
+            n = int(rng.uniform(0.25, 0.45) * 16000)
+            t = np.arange(n) / 16000
+            sweep = np.sin(2 * np.pi * (f0 * t + 400 * t ** 2 * (1 if word != "b" else -1)))
+            w = 0.3 * sweep + 0.01 * rng.standard_normal(n)
+            sounds.append(Sound(w.astype(np.float32), 16000, word, "tone", "test"))
+    enc = SpeechEncoder(k=3).fit(sounds, np.random.default_rng(0))
+    words = [[s.word for s, lab in zip(sounds, enc.labels_) if lab == c] for c in range(3)]
+    assert sorted(ws[0] for ws in words) == ["a", "b", "c"]
+    assert all(len(set(ws)) == 1 for ws in words)
+    v = enc.encode(make_silence(rng, 8000))
+    assert v.shape == (3,) and np.all(np.isfinite(v)) and np.all((v > 0) & (v <= 1))
+    v0 = enc.encode(Sound(np.zeros(0, dtype=np.float32), 8000))
+    assert v0.shape == (3,) and np.all(np.isfinite(v0))
+    assert enc.encode_many(sounds[:4]).shape == (4, 3)
+    with pytest.raises(RuntimeError, match="not fitted"):
+        SpeechEncoder().encode(sounds[0])

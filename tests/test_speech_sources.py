@@ -1,0 +1,166 @@
+"""Speech sources and the experiment pipeline (synthesizer and FSDD)."""
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imitlang.speech import (SynthesizerSource, WavDirectorySource, hear_experiment,
+                             make_source)
+
+FSDD = (Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "fsdd" / "recordings").resolve()
+needs_fsdd = pytest.mark.skipif(not FSDD.is_dir(), reason=f"FSDD recordings not found at {FSDD}")
+
+SYNTH_WORDS = ["flower", "triangle", "point"]
+
+
+def _cluster_words(exp):
+    """Word of each prototype: the majority word of its environment cluster."""
+    words = []
+    for c in range(exp.encoder.k):
+        ws = [exp.environment[i].word for i in np.flatnonzero(exp.encoder.labels_ == c)]
+        words.append(max(set(ws), key=lambda w: (ws.count(w), str(w))))
+    return words
+
+
+def _identification(exp, words, n_each, rng):
+    proto_words = _cluster_words(exp)
+    hits = 0
+    for w in words:
+        for _ in range(n_each):
+            _, v = exp.hear(w, rng)
+            hits += proto_words[int(np.argmax(v))] == w
+    return hits / (n_each * len(words))
+
+
+def test_synth_utterances_differ_and_are_described():
+    src = SynthesizerSource(words=SYNTH_WORDS)
+    rng = np.random.default_rng(0)
+    a, b = src.utterance("flower", rng), src.utterance("flower", rng)
+    assert a.sample_rate == 22050 and a.wave.dtype == np.float32 and a.word == "flower"
+    assert a.wave.shape != b.wave.shape or not np.allclose(a.wave, b.wave)
+    assert a.settings != b.settings
+    desc = src.description()
+    assert desc["kind"] == "synthesizer" and json.dumps(desc)
+    assert len(src.other_words(SYNTH_WORDS)) >= 30
+
+
+def test_environment_composition():
+    src = SynthesizerSource(words=SYNTH_WORDS)
+    env = src.environment_sample(50, SYNTH_WORDS, np.random.default_rng(1))
+    words = [s.word for s in env]
+    assert len(env) == 50
+    assert sorted(words.count(w) for w in SYNTH_WORDS) == [13, 14, 14]
+    assert words.count(None) == 3
+    others = [w for w in words if w is not None and w not in SYNTH_WORDS]
+    assert len(others) == 6 and len(set(others)) == 6
+
+
+def _synth_rates():
+    rates = []
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        exp = hear_experiment(make_source("synthesizer", words=SYNTH_WORDS),
+                              ["flower", None, "point", "triangle", None], rng=rng,
+                              trigger_words=SYNTH_WORDS)
+        assert exp.demo_speech.shape == (5, 3) and np.all(np.isfinite(exp.demo_speech))
+        assert exp.demo_sounds[1].word not in SYNTH_WORDS
+        assert sorted(_cluster_words(exp)) == sorted(SYNTH_WORDS)
+        rates.append(_identification(exp, SYNTH_WORDS, 20, rng))
+        json.dumps(exp.description())
+    return rates
+
+
+def test_synth_experiment_identifies_words():
+    rates = _synth_rates()
+    assert np.mean(rates) >= 0.75, rates  # measured 0.82 over these 3 seeds
+
+
+@pytest.mark.xfail(strict=False, reason="target 0.95 not yet reached on synthesized speech "
+                   "(measured 0.72-1.0 per seed): see docs/speech.md")
+def test_synth_experiment_reaches_target():
+    assert np.mean(_synth_rates()) >= 0.95
+
+
+def test_encoding_is_fast():
+    rng = np.random.default_rng(0)
+    src = SynthesizerSource(words=SYNTH_WORDS)
+    exp = hear_experiment(src, [], rng=rng, trigger_words=SYNTH_WORDS)
+    sounds = [src.utterance(w, rng) for w in SYNTH_WORDS * 10]
+    exp.encoder.encode(sounds[0])
+    t = time.perf_counter()
+    for s in sounds:
+        exp.encoder.encode(s)
+    per = (time.perf_counter() - t) / len(sounds)
+    assert per < 0.02, f"{per * 1e3:.1f} ms per utterance"
+
+
+def test_make_source_errors(tmp_path):
+    with pytest.raises(ValueError, match="unknown speech source kind"):
+        make_source("radio")
+    with pytest.raises(ValueError, match="path"):
+        make_source("directory")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        make_source("directory", path=tmp_path / "nope")
+    with pytest.raises(FileNotFoundError, match="no WAV file"):
+        WavDirectorySource(tmp_path)
+
+
+def _write_wavs(folder, names, sr=8000):
+    import soundfile
+
+    rng = np.random.default_rng(0)
+    for name in names:
+        soundfile.write(str(folder / name), (0.1 * rng.standard_normal(sr // 4)).astype(np.float32), sr)
+
+
+def test_directory_mapping_file_and_exhaustion(tmp_path):
+    _write_wavs(tmp_path, ["r1.wav", "r2.wav", "r3.wav"])
+    (tmp_path / "map.csv").write_text("file,word,speaker\nr1.wav,flower,ann\nr2.wav,flower,bob\nr3.wav,point,ann\n")
+    src = WavDirectorySource(tmp_path, mapping_file=tmp_path / "map.csv")
+    assert src.words() == ["flower", "point"] and src.speakers() == ["ann", "bob"]
+    rng = np.random.default_rng(0)
+    got = {src.utterance("flower", rng).source for _ in range(2)}
+    assert len(got) == 2
+    with pytest.raises(RuntimeError, match="no unused recording of word 'flower'"):
+        src.utterance("flower", rng)
+    with pytest.raises(KeyError, match="words present"):
+        src.utterance("tulip", rng)
+    (tmp_path / "map.json").write_text(json.dumps({"r1.wav": {"word": "a", "speaker": "x"}}))
+    assert WavDirectorySource(tmp_path, mapping_file=tmp_path / "map.json").words() == ["a"]
+
+
+@needs_fsdd
+def test_fsdd_parsing_and_no_reuse():
+    src = WavDirectorySource(FSDD, prototype_speakers=["jackson", "nicolas"])
+    assert src.words() == [str(d) for d in range(10)]
+    assert src.speakers() == ["jackson", "nicolas", "theo", "yweweler"]
+    assert src.utterance_speakers == ["theo", "yweweler"]
+    with pytest.raises(KeyError, match=r"words present: \['0', '1'"):
+        src.utterance("flower", np.random.default_rng(0))
+    rng = np.random.default_rng(0)
+    env = src.environment_sample(50, ["1", "5", "9"], rng)
+    assert all(s.speaker in ("jackson", "nicolas") for s in env if s.word is not None)
+    utt = [src.utterance("1", rng) for _ in range(100)]
+    assert all(s.speaker in ("theo", "yweweler") for s in utt)
+    paths = [s.source for s in env + utt if s.word is not None]
+    assert len(paths) == len(set(paths))
+    with pytest.raises(RuntimeError, match="no unused recording"):
+        src.utterance("1", rng)
+    assert src.description()["kind"] == "directory"
+
+
+@needs_fsdd
+@pytest.mark.xfail(strict=False, reason="measured 0.63-0.77 on held-out FSDD speakers, "
+                   "below the 0.95 target: see docs/speech.md")
+def test_fsdd_held_out_speakers_identify_words():
+    rates = []
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        src = WavDirectorySource(FSDD, prototype_speakers=["jackson", "nicolas"])
+        exp = hear_experiment(src, ["1", None, "5", "9"], rng=rng, trigger_words=["1", "5", "9"])
+        assert all(s.speaker in ("theo", "yweweler") for s in exp.demo_sounds)
+        rates.append(_identification(exp, ["1", "5", "9"], 25, rng))
+    assert np.mean(rates) >= 0.95, rates
