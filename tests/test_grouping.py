@@ -1,0 +1,178 @@
+"""The grouping updates of section II-C, checked on cases small enough to work by hand."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from imitlang.grouping import (
+    GroupingConfig,
+    few_tasks_update,
+    floor_and_normalize,
+    framing_factors,
+    framing_preference,
+    framing_update,
+    grouping_step,
+    policy_update,
+    policy_weights,
+    task_framings,
+    weighted_mean_error,
+)
+
+
+def test_policy_update_two_demonstrations_by_hand():
+    # With two demonstrations w_mn = 1, so only the tension acts.
+    # WME = [[0.5*0.6, 0.5*0.4], [0.5*0.8, 0.5*0.2]] = [[0.3, 0.2], [0.4, 0.1]]
+    # T = [0.3*0.8 + 0.4*0.6, 0.2*0.2 + 0.1*0.4] = [0.48, 0.08]
+    m_old = np.array([[0.8, 0.2], [0.6, 0.4]])
+    diff = np.array([[0.0, 0.5], [0.5, 0.0]])
+    m, tension = policy_update(m_old, diff, floor=0.0)
+    np.testing.assert_allclose(tension, [0.48, 0.08])
+    row0 = np.array([0.8 / 0.48, 0.2 / 0.08])
+    row1 = np.array([0.6 / 0.48, 0.4 / 0.08])
+    np.testing.assert_allclose(m, [row0 / row0.sum(), row1 / row1.sum()])
+
+
+def test_policy_weights_average_one_and_favour_similar():
+    diff = np.array([[0.0, 0.1, 2.0], [0.1, 0.0, 2.0], [2.0, 2.0, 0.0]])
+    m_old = np.full((3, 2), 0.5)
+    wme = weighted_mean_error(diff, m_old)
+    np.testing.assert_allclose(wme[0], [(0.1 + 2.0) * 0.5] * 2)
+    w = policy_weights(diff, wme)
+    np.testing.assert_allclose(w[0, 1] + w[0, 2], 2.0)  # (N - 1) times a softmax
+    assert w[0, 1, 0] > 1 > w[0, 2, 0]
+    e1, e2 = np.exp(-0.1 / 1.05), np.exp(-2.0 / 1.05)
+    np.testing.assert_allclose(w[0, 1, 0], 2 * e1 / (e1 + e2))
+
+
+def _sequential_update(m, m_old, factor):
+    """The printed loop: m_mt <- (1 - m_nt,old) m_mt + m_nt,old m_mt factor, for n != m."""
+    m = m.copy()
+    for i in range(len(m)):
+        for n in range(len(m)):
+            if n == i:
+                continue
+            for t in range(m.shape[1]):
+                m[i, t] = (1 - m_old[n, t]) * m[i, t] + m_old[n, t] * m[i, t] * factor[i, n, t]
+    return m / m.sum(axis=1, keepdims=True)
+
+
+def test_policy_update_matches_printed_sequential_loop():
+    rng = np.random.default_rng(3)
+    d = rng.uniform(0.1, 2.0, (5, 5))
+    diff = (d + d.T) / 2
+    np.fill_diagonal(diff, 0)
+    m_old = floor_and_normalize(rng.uniform(size=(5, 4)), 0)
+    wme = weighted_mean_error(diff, m_old)
+    expected = _sequential_update(m_old, m_old, policy_weights(diff, wme))
+    expected = expected / np.sum(wme * m_old, axis=0)
+    expected /= expected.sum(axis=1, keepdims=True)
+    m, _ = policy_update(m_old, diff, floor=0.0)
+    np.testing.assert_allclose(m, expected, rtol=1e-10)
+
+
+def test_framing_preference_printed_averages_one_over_f_squared():
+    rng = np.random.default_rng(0)
+    diff = rng.uniform(0.1, 1.0, (4, 4, 3))
+    printed = framing_preference(diff, "printed")
+    np.testing.assert_allclose(printed.mean(axis=1), 1 / 9)
+    assert np.all(printed < 1)  # so the printed framing update never fires
+    np.testing.assert_allclose(framing_preference(diff, "mean_one").mean(axis=1), 1.0)
+
+
+def test_framing_preference_by_hand():
+    # Demonstration 0 sees 1 and 2 at differences 0.5 and 1 in framing 0, 1 and 2 in framing 1.
+    diff = np.zeros((3, 3, 2))
+    diff[0, 1] = [0.5, 1.0]
+    diff[0, 2] = [1.0, 2.0]
+    diff[1:, :] = 1.0
+    s = np.array([1 / 0.5 + 1 / 1.0, 1 / 1.0 + 1 / 2.0])  # [3, 1.5]
+    np.testing.assert_allclose(framing_preference(diff, "mean_one")[0], 2 * s / s.sum())
+    np.testing.assert_allclose(framing_preference(diff, "printed")[0], s / (2 * s.sum()))
+
+
+def test_framing_factors_cases():
+    w = np.array([[1.5, 0.5], [1.2, 0.8], [0.6, 1.4]])
+    printed = framing_factors(w, "printed")
+    inverted = framing_factors(w, "inverted")
+    assert printed[0, 1, 0] == pytest.approx(1.5 * 1.2)  # both prefer framing 0: pull
+    assert printed[0, 1, 1] == 1.0  # neither prefers framing 1: no update
+    assert printed[0, 2, 0] == pytest.approx(1.5 / 0.6)  # printed: W_mf / W_nf > 1 pulls
+    assert inverted[0, 2, 0] == pytest.approx(0.6 / 1.5)  # inverted: pushes out
+    assert printed[2, 0, 0] == pytest.approx(1.5 / 0.6)
+    assert inverted[2, 0, 0] == pytest.approx(0.6 / 1.5)
+
+
+def test_framing_update_matches_printed_sequential_loop():
+    rng = np.random.default_rng(5)
+    m_old = floor_and_normalize(rng.uniform(size=(4, 3)), 0)
+    m = floor_and_normalize(rng.uniform(size=(4, 3)), 0)
+    w = np.array([[1.4, 0.6], [1.3, 0.7], [0.5, 1.5], [0.9, 1.1]])
+    factor = framing_factors(w, "inverted")
+    expected = m
+    for f in range(2):
+        expected = _sequential_update(expected, m_old, np.repeat(factor[:, :, f, None], 3, axis=2))
+    np.testing.assert_allclose(framing_update(m, m_old, w, "inverted", floor=0.0), expected, rtol=1e-10)
+
+
+def test_few_tasks_update_by_hand():
+    m = np.array([[0.5, 0.5], [0.9, 0.1]])
+    # column sums 1.4 and 0.6, squared 1.96 and 0.36
+    out = few_tasks_update(m, floor=0.0)
+    np.testing.assert_allclose(out[0], np.array([0.98, 0.18]) / 1.16)
+    np.testing.assert_allclose(out[1], np.array([1.764, 0.036]) / 1.8)
+
+
+def test_task_framing_is_where_members_agree():
+    diff = np.ones((4, 4, 2))
+    diff[:2, :2, 1] = 0.1  # demonstrations 0 and 1 agree in framing 1
+    diff[2:, 2:, 0] = 0.1  # 2 and 3 agree in framing 0
+    m = np.array([[1, 0], [1, 0], [0, 1], [0, 1]], dtype=float)
+    np.testing.assert_array_equal(task_framings(m, diff, np.array([0, 1])), [1, 0])
+
+
+memberships = arrays(np.float64, (6, 6), elements=st.floats(1e-6, 1.0))
+
+
+@settings(max_examples=60, deadline=None)
+@given(memberships, st.sampled_from([0.0, 1e-4, 0.01]))
+def test_floor_and_normalize_invariants(m, floor):
+    out = floor_and_normalize(m, floor)
+    np.testing.assert_allclose(out.sum(axis=1), 1.0)
+    assert out.min() >= floor * (1 - 1e-9)
+
+
+def _random_problem(seed, n=6, n_framings=2):
+    rng = np.random.default_rng(seed)
+    d = rng.uniform(0.05, 2.0, (n, n, n_framings))
+    diff = (d + d.transpose(1, 0, 2)) / 2
+    diff[np.arange(n), np.arange(n)] = 0
+    m = floor_and_normalize(rng.uniform(size=(n, n)), 1e-4)
+    return m, diff
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from(["paper", "default"]))
+def test_grouping_step_keeps_rows_normalized_above_floor(seed, variant):
+    m, diff = _random_problem(seed)
+    config = GroupingConfig() if variant == "paper" else GroupingConfig(
+        preference="mean_one", push="inverted", framing_strength=0.2)
+    w = framing_preference(diff, config.preference)
+    for _ in range(5):
+        m, tension = grouping_step(m, diff, w, config)
+        np.testing.assert_allclose(m.sum(axis=1), 1.0)
+        assert m.min() >= config.floor * (1 - 1e-9)
+        assert np.all(np.isfinite(tension))
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 10_000))
+def test_permuting_demonstrations_permutes_the_step(seed):
+    m, diff = _random_problem(seed)
+    config = GroupingConfig(preference="mean_one", push="inverted", framing_strength=0.2)
+    perm = np.random.default_rng(seed + 1).permutation(len(m))
+    w = framing_preference(diff, config.preference)
+    out, _ = grouping_step(m, diff, w, config)
+    out_p, _ = grouping_step(m[perm], diff[perm][:, perm], w[perm], config)
+    np.testing.assert_allclose(out_p, out[perm], rtol=1e-9, atol=1e-12)
