@@ -1,0 +1,58 @@
+"""The paper's experiment end to end, over several seeds, through the command line."""
+
+import json
+
+import pytest
+
+from imitlang.cli import main
+
+
+def _evaluate(tmp_path, *args):
+    out = tmp_path / "results.json"
+    assert main(["evaluate", "--scenario", "paper2010", *args, "--json", str(out)]) == 0
+    return json.loads(out.read_text())
+
+
+KEYS = {
+    "seed", "tasks_found", "ari", "certain_fraction", "framings_correct", "framings_total",
+    "speech_relevance_correct", "speech_relevance_total", "selection_correct", "selection_total",
+    "reproduction_success", "reproduction_total", "reproduction_error_median",
+}
+
+
+@pytest.mark.slow
+def test_default_variant_over_four_seeds(tmp_path):
+    results = _evaluate(tmp_path, "--seeds", "0-3", "--speech", "oracle")
+    assert results["variant"] == "default" and results["speech"]["kind"] == "oracle"
+    assert results["speech"]["ablation"] is True
+    seeds = results["seeds"]
+    assert [s["seed"] for s in seeds] == [0, 1, 2, 3]
+    for s in seeds:
+        assert KEYS <= set(s)
+    perfect = [s for s in seeds if s["ari"] == 1.0 and s["tasks_found"] == 5]
+    assert len(perfect) >= 3
+    for s in perfect:
+        assert s["framings_correct"] == 5
+    total = lambda k: sum(s[k] for s in seeds)  # noqa: E731
+    assert total("selection_correct") >= 0.9 * total("selection_total")
+    assert total("reproduction_success") >= 0.85 * total("reproduction_total")
+    assert total("speech_relevance_correct") >= 0.9 * total("speech_relevance_total")
+    assert results["summary"]["seeds"] == 4
+
+
+@pytest.mark.slow
+def test_paper_variant_runs_and_reports(tmp_path, capsys):
+    results = _evaluate(tmp_path, "--seeds", "0-1", "--speech", "oracle", "--variant", "paper")
+    assert results["variant"] == "paper"
+    assert len(results["seeds"]) == 2
+    printed = capsys.readouterr().out
+    assert "ORACLE ablation" in printed and "perfect grouping" in printed
+
+
+@pytest.mark.slow
+def test_audio_from_the_synthesizer(tmp_path):
+    results = _evaluate(tmp_path, "--seeds", "0-1")
+    assert results["speech"]["kind"] == "audio"
+    assert results["speech"]["source"]["kind"] == "synthesizer"
+    for s in results["seeds"]:
+        assert s["ari"] == 1.0 and s["tasks_found"] == 5  # grouping never uses speech
