@@ -1,0 +1,328 @@
+"""The bus protocol: key expressions and message models (no Zenoh here).
+
+Every message that crosses the bus is one of the pydantic models below,
+serialized as JSON (encoding ``application/json``) and validated on receipt
+with :func:`decode`. Keys live under ``imitlang/<run-id>/`` so that several
+runs can share one router; :class:`Keys` builds them. ``docs/protocol.md``
+says who publishes and who listens on each key, with which QoS, and
+:func:`json_schemas` exports every model as JSON Schema.
+
+Numbers are plain JSON floats: Python's float repr round-trips exactly, so a
+demonstration received by the learner is bit-identical to the one the
+demonstrator made, and the distributed run reproduces the single-process one.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated, Literal, TypeVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+__all__ = [
+    "PROTOCOL_VERSION", "ROLES", "Keys", "ProtocolError", "decode", "encode", "json_schemas",
+    "Message", "ProcessInfo", "Ack", "ExperimentSetup", "SoundMessage", "DemonstrationMessage",
+    "LearnRequest", "LearnedTaskMessage", "LearnResult", "SceneMessage", "SelectionMessage",
+    "StopRule", "EpisodeSetup", "RobotState", "RobotCommand", "EpisodeOutcome", "EpisodeScore",
+    "ErrorMessage", "StatusMessage", "Control",
+]
+
+PROTOCOL_VERSION = 1
+ROLES = ("demonstrator", "learner", "robot")
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Vec2 = tuple[Finite, Finite]
+_RUN_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+class ProtocolError(ValueError):
+    """A payload that is not a valid message; the text names the problem."""
+
+
+class Message(BaseModel):
+    """Base of every message: unknown fields are an error."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class ProcessInfo(Message):
+    """A process taking part in a run."""
+
+    role: str
+    pid: int
+    host: str
+
+
+class Ack(Message):
+    """Reply to a submission made with a query: it arrived, and was it accepted."""
+
+    ok: bool
+    id: str
+    detail: str = ""
+
+
+class ExperimentSetup(Message):
+    """Demonstrator -> learner, first: which learner to be (resets it)."""
+
+    seed: int
+    variant: str
+    n_demonstrations: int = Field(ge=1)
+    hearing: dict = Field(default_factory=dict, description="the Hearing's description()")
+
+
+class SoundMessage(Message):
+    """An environment sound (paper II-A): a waveform, never a label."""
+
+    id: str
+    index: int = Field(ge=0)
+    sample_rate: int = Field(gt=0)
+    samples: list[Finite] = Field(description="mono waveform, shape (n_samples,)")
+
+
+class DemonstrationMessage(Message):
+    """An unlabeled demonstration: hand path, object, speech vector."""
+
+    id: str
+    index: int = Field(ge=0)
+    hand: list[Vec2] = Field(min_length=3, description="absolute hand positions, shape (n_samples, 2)")
+    object_position: Vec2
+    speech: list[Finite] = Field(min_length=1, description="static speech vector, shape (k,)")
+
+    @classmethod
+    def from_arrays(cls, id: str, index: int, hand, object_position, speech) -> "DemonstrationMessage":
+        """Build from arrays of shapes (n, 2), (2,), (k,)."""
+        return cls(id=id, index=index, hand=np.asarray(hand, float).tolist(),
+                   object_position=np.asarray(object_position, float).tolist(),
+                   speech=np.asarray(speech, float).tolist())
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``hand`` (n, 2), ``object_position`` (2,), ``speech`` (k,)."""
+        return np.array(self.hand, float), np.array(self.object_position, float), np.array(self.speech, float)
+
+
+class LearnRequest(Message):
+    """Demonstrator -> learner: every demonstration is sent; group them."""
+
+    demonstration_ids: list[str] = Field(min_length=1)
+
+
+class LearnedTaskMessage(Message):
+    """One task the learner found."""
+
+    index: int
+    column: int
+    members: list[int]
+    framing: str
+    speech_relevance: float
+    speech_concentration: float
+    speech_triggers: bool
+
+
+class LearnResult(Message):
+    """Learner's reply to :class:`LearnRequest`."""
+
+    n_tasks: int
+    labels: list[int] = Field(description="found task of each demonstration, in index order")
+    certain_fraction: float
+    tasks: list[LearnedTaskMessage]
+    steps: int
+
+
+class SceneMessage(Message):
+    """Demonstrator -> learner: what the learner perceives when a scene starts.
+
+    The task the scene is set for is *not* in it.
+    """
+
+    episode: int = Field(ge=0)
+    hand_start: Vec2
+    object_position: Vec2
+    speech: list[Finite] = Field(min_length=1)
+
+
+class SelectionMessage(Message):
+    """Learner's reply to a scene: the task it will reproduce."""
+
+    episode: int
+    task: int
+    framing: str
+    log_scores: list[float]
+
+
+class StopRule(Message):
+    """When the world ends an episode: the shape traced ``laps`` times."""
+
+    outline: list[Vec2] = Field(min_length=3)
+    center: Vec2
+    scale: Finite = Field(gt=0)
+    laps: Finite = 2.0
+
+
+class EpisodeSetup(Message):
+    """Demonstrator -> robot: place hand and object, then run the episode."""
+
+    episode: int = Field(ge=0)
+    hand_start: Vec2
+    object_position: Vec2
+    n_ticks: int = Field(ge=1)
+    check_every: int = Field(default=20, ge=1)
+    stop: StopRule | None = None
+
+
+class RobotState(Message):
+    """Robot -> learner, every tick: the state before the next command."""
+
+    episode: int
+    tick: int = Field(ge=0)
+    step: int = Field(ge=0, description="ticks since the run began, over all episodes")
+    hand: Vec2
+    velocity: Vec2
+    object_position: Vec2
+
+
+class RobotCommand(Message):
+    """Learner -> robot, answering :class:`RobotState` of the same tick."""
+
+    episode: int
+    tick: int = Field(ge=0)
+    displacement: Vec2
+    direction: Vec2
+    amplitude: Finite
+
+
+class EpisodeOutcome(Message):
+    """Robot: an episode ended."""
+
+    episode: int
+    ticks: int
+    path: list[Vec2] = Field(description="hand positions, shape (ticks + 1, 2)")
+    ended_by: Literal["laps", "ticks", "error"]
+    detail: str = ""
+
+
+class EpisodeScore(Message):
+    """Demonstrator: how the reproduction went (the evaluate record of an episode)."""
+
+    episode: int
+    task: str
+    selected_task: str | None
+    selection_correct: bool
+    framing: str
+    ticks: int
+    reproduction_error: float | None
+    laps: float
+    success: bool
+
+
+class ErrorMessage(Message):
+    """Published on ``error/<role>`` when a role rejects input."""
+
+    role: str
+    key: str
+    problem: str
+
+
+class StatusMessage(Message):
+    """Reply of a role's ``status/<role>`` queryable."""
+
+    role: str
+    pid: int
+    host: str
+    state: str
+    sounds: int = 0
+    demonstrations: int = 0
+    tasks_found: int | None = None
+    tasks: list[LearnedTaskMessage] = Field(default_factory=list)
+    episode: int | None = None
+    errors: int = 0
+
+
+class Control(Message):
+    """Demonstrator -> everyone: the run is over."""
+
+    command: Literal["stop"]
+    reason: str = ""
+
+
+class Keys:
+    """Key expressions of one run, all under ``imitlang/<run-id>/``.
+
+    Parameters
+    ----------
+    run_id : str
+        Letters, digits, ``_``, ``-`` and ``.``: no ``/`` or wildcards.
+    """
+
+    def __init__(self, run_id: str) -> None:
+        if not _RUN_ID.match(run_id or ""):
+            raise ValueError(f"run id {run_id!r} must be letters, digits, '_', '-' or '.'")
+        self.run_id = run_id
+        self.prefix = f"imitlang/{run_id}"
+
+    def _k(self, *parts) -> str:
+        return "/".join([self.prefix, *map(str, parts)])
+
+    def sound(self, id="*") -> str: return self._k("sound", id)
+    def demo(self, id="*") -> str: return self._k("demo", id)
+    def scene(self, episode="*") -> str: return self._k("scene", episode)
+    def episode(self, episode="*") -> str: return self._k("episode", episode)
+    def score(self, episode="*") -> str: return self._k("score", episode)
+    def robot_setup(self, episode="*") -> str: return self._k("robot", "setup", episode)
+    def error(self, role="*") -> str: return self._k("error", role)
+    def alive(self, role="*") -> str: return self._k("alive", role)
+    def status(self, role="*") -> str: return self._k("status", role)
+
+    @property
+    def robot_state(self) -> str: return self._k("robot", "state")
+    @property
+    def robot_command(self) -> str: return self._k("robot", "command")
+    @property
+    def learner_setup(self) -> str: return self._k("learner", "setup")
+    @property
+    def learner_learn(self) -> str: return self._k("learner", "learn")
+    @property
+    def control(self) -> str: return self._k("control")
+
+    def last(self, key: str) -> str:
+        """The last chunk of a concrete key (an id or episode number)."""
+        return str(key).rsplit("/", 1)[-1]
+
+
+M = TypeVar("M", bound=Message)
+
+
+def encode(message: Message) -> bytes:
+    """JSON bytes of a message."""
+    return message.model_dump_json().encode()
+
+
+def decode(model: type[M], payload: bytes | str | None) -> M:
+    """Validate a payload as ``model``.
+
+    Raises
+    ------
+    ProtocolError
+        With the model's name and every field that is wrong.
+    """
+    if payload is None:
+        raise ProtocolError(f"{model.__name__}: empty payload")
+    try:
+        return model.model_validate_json(payload)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or '<root>'}: {e['msg']}" for e in exc.errors()[:5]
+        )
+        raise ProtocolError(f"{model.__name__}: {problems}") from None
+
+
+MODELS: tuple[type[Message], ...] = (
+    ProcessInfo, Ack, ExperimentSetup, SoundMessage, DemonstrationMessage, LearnRequest, LearnedTaskMessage,
+    LearnResult, SceneMessage, SelectionMessage, StopRule, EpisodeSetup, RobotState, RobotCommand,
+    EpisodeOutcome, EpisodeScore, ErrorMessage, StatusMessage, Control,
+)
+
+
+def json_schemas() -> dict[str, dict]:
+    """JSON Schema of every message model, by model name."""
+    return {m.__name__: m.model_json_schema() for m in MODELS}

@@ -1,0 +1,252 @@
+"""Zenoh plumbing shared by the roles: config, liveliness, validated messages.
+
+A :class:`Service` owns one Zenoh session. Every subscriber and queryable
+callback only puts what arrived on one queue; the role's main thread takes
+items off it (:meth:`Service.next`) and does the work, so learning code never
+runs on a Zenoh thread and replies to queries are sent from the main thread.
+Messages are validated with :func:`imitlang.protocol.decode`; a payload that
+is not valid is reported on ``error/<role>`` (and, for a query, in the error
+reply) and the service goes on.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import socket
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import zenoh
+
+from imitlang.protocol import (Ack, ErrorMessage, Keys, Message, ProcessInfo, ProtocolError, StatusMessage,
+                               decode, encode)
+
+__all__ = ["client_config", "router_config", "Service", "Item", "log"]
+
+RELIABLE = dict(congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
+#: Ask every matching queryable, keep every reply (``status/*`` gets one per role).
+ALL_REPLIES = dict(target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE)
+
+
+def log(role: str, text: str) -> None:
+    """One progress line on stdout, prefixed with the role."""
+    print(f"[{role}] {text}", flush=True)
+
+
+def _common(config: zenoh.Config) -> zenoh.Config:
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("scouting/gossip/enabled", "false")
+    return config
+
+
+def router_config(listen: str) -> zenoh.Config:
+    """A router listening on ``listen`` (e.g. ``tcp/127.0.0.1:7447``)."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"router"')
+    config.insert_json5("listen/endpoints", json.dumps([listen]))
+    return _common(config)
+
+
+def client_config(connect: str, timeout_ms: int = 30000) -> zenoh.Config:
+    """A client of the router at ``connect``; waits up to ``timeout_ms`` for it."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"client"')
+    config.insert_json5("connect/endpoints", json.dumps([connect]))
+    config.insert_json5("connect/timeout_ms", str(timeout_ms))
+    return _common(config)
+
+
+@dataclass
+class Item:
+    """Something that arrived: a sample, a query, or a liveliness change."""
+
+    kind: str  # "sample" | "query" | "alive" | "gone"
+    key: str
+    payload: bytes | None
+    query: Any = None
+
+
+class Service:
+    """One role's session on the bus.
+
+    Parameters
+    ----------
+    role : str
+    run_id : str
+    connect : str
+        Router endpoint.
+    """
+
+    def __init__(self, role: str, run_id: str, connect: str, connect_timeout_ms: int = 30000) -> None:
+        self.role = role
+        self.keys = Keys(run_id)
+        self.info = ProcessInfo(role=role, pid=os.getpid(), host=socket.gethostname())
+        self.state = "starting"
+        self.errors = 0
+        self.status_extra: Callable[[], dict] = dict
+        self._queue: queue.Queue[Item] = queue.Queue()
+        self._declared: list[Any] = []
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self.session = zenoh.open(client_config(connect, connect_timeout_ms))
+        self._token = self.session.liveliness().declare_token(self.keys.alive(role))
+        self.queryable(self.keys.status(role), direct=self._reply_status)
+
+    # -- declarations ---------------------------------------------------
+    def subscribe(self, key: str) -> None:
+        """Queue every sample put on ``key``."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            self._queue.put(Item("sample", str(sample.key_expr), sample.payload.to_bytes()))
+        self._declared.append(self.session.declare_subscriber(key, on_sample))
+
+    def queryable(self, key: str, direct: Callable[[zenoh.Query], None] | None = None) -> None:
+        """Queue every query on ``key`` (or answer at once with ``direct``, which must be quick)."""
+        def on_query(query: zenoh.Query) -> None:
+            if direct is not None:
+                try:
+                    direct(query)
+                finally:
+                    query.drop()
+                return
+            payload = query.payload.to_bytes() if query.payload is not None else None
+            self._queue.put(Item("query", str(query.key_expr), payload, query))
+        self._declared.append(self.session.declare_queryable(key, on_query))
+
+    def watch(self, key: str) -> None:
+        """Queue liveliness changes of tokens matching ``key`` (with the current ones)."""
+        def on_token(sample: zenoh.Sample) -> None:
+            kind = "alive" if sample.kind == zenoh.SampleKind.PUT else "gone"
+            self._queue.put(Item(kind, str(sample.key_expr), None))
+        self._declared.append(self.session.liveliness().declare_subscriber(key, on_token, history=True))
+
+    # -- receiving ------------------------------------------------------
+    def next(self, timeout: float) -> Item | None:
+        """The next item, or None after ``timeout`` seconds."""
+        try:
+            return self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def parse(self, model: type[Message], item: Item) -> Message | None:
+        """Validate an item's payload; on failure report it and return None."""
+        try:
+            return decode(model, item.payload)
+        except ProtocolError as exc:
+            self.reject(item, str(exc))
+            return None
+
+    def reject(self, item: Item, problem: str) -> None:
+        """Report rejected input on ``error/<role>`` (and to the querier)."""
+        self.errors += 1
+        log(self.role, f"rejected {item.key}: {problem}")
+        message = ErrorMessage(role=self.role, key=item.key, problem=problem)
+        self.put(self.keys.error(self.role), message)
+        if item.query is not None:
+            self.reply(item, message, error=True)
+
+    # -- sending --------------------------------------------------------
+    def put(self, key: str, message: Message) -> None:
+        """Publish reliably (blocking rather than dropping under congestion)."""
+        publisher = self._publishers.get(key)
+        if publisher is None:
+            publisher = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON, **RELIABLE)
+            self._publishers[key] = publisher
+        publisher.put(encode(message))
+
+    def reply(self, item: Item, message: Message, error: bool = False) -> None:
+        """Answer a queued query (once) and finish it."""
+        query = item.query
+        try:
+            if error:
+                query.reply_err(encode(message), encoding=zenoh.Encoding.APPLICATION_JSON)
+            else:
+                query.reply(query.key_expr, encode(message), encoding=zenoh.Encoding.APPLICATION_JSON)
+        finally:
+            query.drop()
+            item.query = None
+
+    def ack(self, item: Item, id: str, ok: bool = True, detail: str = "") -> None:
+        self.reply(item, Ack(ok=ok, id=id, detail=detail))
+
+    def request(self, key: str, message: Message | None, model: type[Message], timeout: float = 10.0,
+                attempts: int = 3) -> Message:
+        """Send a query and return its one validated reply.
+
+        Raises
+        ------
+        TimeoutError
+            No reply after ``attempts`` tries.
+        ProtocolError
+            The replier rejected the message (its problem is in the text).
+        """
+        payload = encode(message) if message is not None else None
+        for _ in range(attempts):
+            for reply in self.session.get(key, payload=payload, timeout=timeout,
+                                          encoding=zenoh.Encoding.APPLICATION_JSON,
+                                          congestion_control=zenoh.CongestionControl.BLOCK):
+                if reply.ok is not None:
+                    return decode(model, reply.ok.payload.to_bytes())
+                raise ProtocolError(f"{key} refused: {reply.err.payload.to_bytes().decode(errors='replace')}")
+            time.sleep(0.2)
+        raise TimeoutError(f"no reply on {key} after {attempts} tries of {timeout} s")
+
+    def alive_roles(self) -> set[str]:
+        """Roles whose liveliness token is up now."""
+        roles = set()
+        for reply in self.session.liveliness().get(self.keys.alive(), timeout=2.0):
+            if reply.ok is not None:
+                roles.add(self.keys.last(str(reply.ok.key_expr)))
+        return roles
+
+    def _reply_status(self, query: zenoh.Query) -> None:
+        status = StatusMessage(**self.info.model_dump(), state=self.state, errors=self.errors,
+                               **self.status_extra())
+        query.reply(query.key_expr, encode(status), encoding=zenoh.Encoding.APPLICATION_JSON)
+
+    # -- closing --------------------------------------------------------
+    def close(self) -> None:
+        """Undeclare everything and close the session (Python hangs at exit otherwise)."""
+        for entity in reversed(self._declared):
+            try:
+                entity.undeclare()
+            except Exception:  # noqa: BLE001 - closing anyway
+                pass
+        self._declared.clear()
+        for publisher in self._publishers.values():
+            try:
+                publisher.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        self._publishers.clear()
+        try:
+            self._token.undeclare()
+        except Exception:  # noqa: BLE001
+            pass
+        self.session.close()
+
+    def __enter__(self) -> "Service":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def role_parser(role: str, description: str):
+    """The options every role takes: ``--connect``, ``--run``, ``--record``, ``--lifetime``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog=f"imitlang {role}", description=description)
+    add_role_options(parser)
+    return parser
+
+
+def add_role_options(parser) -> None:
+    """Add the options of :func:`role_parser` to an existing parser."""
+    parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="router endpoint (default %(default)s)")
+    parser.add_argument("--run", dest="run_id", required=True, help="run id: keys live under imitlang/<run>/")
+    parser.add_argument("--record", default=None, help="write this process's Rerun recording to this .rrd")
+    parser.add_argument("--lifetime", type=float, default=900.0,
+                        help="give up and exit after this many seconds (default %(default)s)")

@@ -1,0 +1,289 @@
+"""The demonstrator process: teaches, sets the scenes, scores, writes the results.
+
+It plays the demonstrator and the interactant of the paper and is the only
+role that knows the true tasks (it scores with them, as ``evaluate`` does).
+It waits for the learner and the robot (liveliness), sends the environment
+sounds and the demonstrations to the learner (``sound/<id>``, ``demo/<id>``:
+queries, the reply is the acknowledgement), asks it to group
+(``learner/learn``), then for each reproduction scene sends the learner what
+it perceives (``scene/<episode>``), has the robot run the episode
+(``robot/setup/<episode>``), waits for ``episode/<episode>``, publishes the
+score on ``score/<episode>`` and finally writes the results JSON and
+publishes ``control`` stop.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from imitlang.cli import add_experiment_options, experiment_setup
+from imitlang.demonstrator import demonstrate, object_for_task, sample_region, shape_in_table
+from imitlang.experiment import SeedStreams, demonstration_plan, make_scenes
+from imitlang.metrics import adjusted_rand_index, majority_labels, reproduction_quality
+from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeScore, EpisodeSetup,
+                               ExperimentSetup, LearnRequest, LearnResult, ProcessInfo, SceneMessage,
+                               SelectionMessage, SoundMessage, StatusMessage, StopRule, decode)
+from imitlang.recording import Recorder
+from imitlang.shapes import shape_scale
+
+from .bus import ALL_REPLIES, Service, log, role_parser
+
+ROLE = "demonstrator"
+EPISODE_LAPS = 2.0  # as experiment._episode_stop
+
+
+class RunFailed(RuntimeError):
+    """The experiment could not go on (a peer gone, no reply)."""
+
+
+def wait_for_peers(bus: Service, roles: set[str], timeout: float) -> None:
+    """Block until every role in ``roles`` has a liveliness token up."""
+    deadline = time.monotonic() + timeout
+    while not roles <= bus.alive_roles():
+        if time.monotonic() > deadline:
+            raise RunFailed(f"roles {sorted(roles - bus.alive_roles())} not up after {timeout} s")
+        time.sleep(0.1)
+
+
+def processes(bus: Service) -> list[dict]:
+    """``{"role", "pid", "host"}`` of every role answering ``status/*``."""
+    found = {}
+    for reply in bus.session.get(bus.keys.status(), timeout=5.0, **ALL_REPLIES):
+        if reply.ok is not None:
+            status = decode(StatusMessage, reply.ok.payload.to_bytes())
+            found[status.role] = ProcessInfo(role=status.role, pid=status.pid, host=status.host).model_dump()
+    return [found[r] for r in sorted(found)]
+
+
+def await_outcome(bus: Service, episode: int, timeout: float) -> EpisodeOutcome:
+    """The robot's outcome of an episode: from ``episode/<n>``, or asked for if missed."""
+    deadline = time.monotonic() + timeout
+    last_poll = time.monotonic()
+    while time.monotonic() < deadline:
+        item = bus.next(0.2)
+        if item is not None:
+            if item.kind == "gone" and bus.keys.last(item.key) in ("learner", "robot"):
+                raise RunFailed(f"the {bus.keys.last(item.key)} has gone")
+            if item.key == bus.keys.episode(episode):
+                outcome = bus.parse(EpisodeOutcome, item)
+                if outcome is not None:
+                    return outcome
+        if time.monotonic() - last_poll > 2.0:  # the put may have been lost: ask the robot
+            last_poll = time.monotonic()
+            for reply in bus.session.get(bus.keys.episode(episode), timeout=2.0):
+                if reply.ok is not None:
+                    return decode(EpisodeOutcome, reply.ok.payload.to_bytes())
+    raise RunFailed(f"episode {episode} not over after {timeout} s")
+
+
+def _sounds(hearing) -> tuple[list, list]:
+    """Environment sounds and prototype sounds of an audio hearing (none for the oracle)."""
+    experiment = getattr(hearing, "experiment", None)
+    if experiment is None:
+        return [], []
+    return list(experiment.environment), list(getattr(experiment.encoder, "prototype_sounds_", []))
+
+
+def run(args, bus: Service, recorder: Recorder) -> dict:
+    """The experiment for one seed over the bus; returns the results record."""
+    scenario, config, hearing = experiment_setup(args)
+    keys = bus.keys
+    bus.state = "waiting for the learner and the robot"
+    wait_for_peers(bus, {"learner", "robot"}, args.wait)
+    bus.watch(keys.alive())
+    bus.subscribe(keys.episode())
+    procs = processes(bus)
+    log(ROLE, "processes: " + ", ".join(f"{p['role']} pid {p['pid']} on {p['host']}" for p in procs))
+
+    streams = SeedStreams.from_seed(args.seed)
+    demos, plan = raw_demonstrations(scenario, hearing, streams)
+    truth = [t.name for t in plan]
+    speech_description = hearing.description()
+    recorder.raw_demonstrations([d.id for d in demos], [d.hand for d in demos],
+                                np.array([d.object_position for d in demos]), np.array([d.speech for d in demos]),
+                                "```\n" + json.dumps(speech_description, indent=1, default=str) + "\n```")
+
+    bus.request(keys.learner_setup, ExperimentSetup(seed=args.seed, variant=config.name,
+                                                    n_demonstrations=len(demos), hearing=speech_description), Ack)
+    environment, prototypes = _sounds(hearing)
+    bus.state = "sending sounds"
+    for i, sound in enumerate(environment):
+        bus.request(keys.sound(f"env-{i:03d}"), SoundMessage(id=f"env-{i:03d}", index=i,
+                                                             sample_rate=int(sound.sample_rate),
+                                                             samples=np.asarray(sound.wave, float).tolist()), Ack)
+    recorder.sounds([s.wave for s in environment], [f"env_{i:03d}" for i in range(len(environment))])
+    recorder.sounds([s.wave for s in prototypes], [f"prototype_{i}" for i in range(len(prototypes))],
+                    prefix="speech/prototypes")
+    log(ROLE, f"sent {len(environment)} environment sounds")
+
+    bus.state = "demonstrating"
+    for i, d in enumerate(demos):
+        bus.request(keys.demo(d.id), DemonstrationMessage.from_arrays(d.id, i, d.hand, d.object_position, d.speech),
+                    Ack)
+    log(ROLE, f"sent {len(demos)} demonstrations")
+
+    bus.state = "waiting for the grouping"
+    result: LearnResult = bus.request(keys.learner_learn, LearnRequest(demonstration_ids=[d.id for d in demos]),
+                                      LearnResult, timeout=args.learn_timeout, attempts=1)
+    labels = np.array(result.labels)
+    log(ROLE, f"learner found {result.n_tasks} tasks, ARI {adjusted_rand_index(truth, labels):.3f}")
+    found_as = majority_labels(labels, truth, result.n_tasks)
+
+    framings_correct = speech_correct = 0
+    task_records = []
+    for task in scenario.tasks:
+        members = [i for i, name in enumerate(truth) if name == task.name]
+        member_labels = [int(labels[i]) for i in members]
+        found = max(set(member_labels), key=member_labels.count)
+        learned = result.tasks[found]
+        framing_ok = learned.framing == task.frame
+        speech_ok = learned.speech_triggers == (task.trigger_word is not None)
+        framings_correct += framing_ok
+        speech_correct += speech_ok
+        task_records.append({
+            "task": task.name, "found_task": found, "framing": learned.framing, "framing_correct": framing_ok,
+            "speech_relevance": round(learned.speech_relevance, 4), "speech_triggers": learned.speech_triggers,
+            "speech_relevance_correct": speech_ok,
+        })
+
+    episodes = []
+    step = 0
+    for scene in make_scenes(scenario, hearing, streams):
+        bus.state = f"scene {scene.episode}"
+        selection: SelectionMessage = bus.request(
+            keys.scene(scene.episode),
+            SceneMessage(episode=scene.episode, hand_start=scene.hand_start.tolist(),
+                         object_position=scene.object_position.tolist(), speech=scene.speech.tolist()),
+            SelectionMessage, timeout=30.0)
+        outline = shape_in_table(scene.task, scene.object_position)
+        center = np.mean(outline, axis=0)
+        stop = StopRule(outline=outline.tolist(), center=center.tolist(),
+                        scale=shape_scale(scene.task.shape, scene.task.size), laps=EPISODE_LAPS)
+        recorder.ideal_shape(scene.episode, step, outline)
+        bus.request(keys.robot_setup(scene.episode),
+                    EpisodeSetup(episode=scene.episode, hand_start=scene.hand_start.tolist(),
+                                 object_position=scene.object_position.tolist(),
+                                 n_ticks=scenario.reproduction_ticks, stop=stop), Ack)
+        outcome = await_outcome(bus, scene.episode, args.episode_timeout)
+        if outcome.ended_by == "error":
+            raise RunFailed(f"episode {scene.episode}: {outcome.detail}")
+        path = np.array(outcome.path)
+        quality = reproduction_quality(path, outline, center, scene.task.shape, scene.task.size,
+                                       scene.task.direction)
+        selected_name = found_as[selection.task]
+        score = EpisodeScore(
+            episode=scene.episode, task=scene.task.name, selected_task=selected_name,
+            selection_correct=selected_name == scene.task.name, framing=selection.framing, ticks=outcome.ticks,
+            reproduction_error=quality.error if np.isfinite(quality.error) else None,
+            laps=round(quality.laps, 3), success=bool(quality.success))
+        bus.put(keys.score(scene.episode), score)
+        record = score.model_dump()
+        record["reproduction_error"] = quality.error  # as evaluate writes it (may be inf)
+        episodes.append(record)
+        step += outcome.ticks + 1
+        recorder.result(scene.episode, outcome.ticks, step - 1,
+                        f"**episode {scene.episode}**: set for task **{scene.task.name}**, learner chose found "
+                        f"task {selection.task} (= {selected_name}), framing {selection.framing}; "
+                        f"{outcome.ticks} ticks, ended by {outcome.ended_by}; error {quality.error:.3f}, "
+                        f"laps {quality.laps:.2f}: **{'success' if quality.success else 'failure'}**",
+                        record)
+        log(ROLE, f"episode {scene.episode}: task {scene.task.name} -> {selected_name} ({selection.framing}), "
+                  f"{outcome.ticks} ticks, {'success' if quality.success else 'failure'}")
+
+    errors = [e["reproduction_error"] for e in episodes]
+    return {
+        "seed": args.seed,
+        "tasks_found": result.n_tasks,
+        "ari": adjusted_rand_index(truth, labels),
+        "certain_fraction": result.certain_fraction,
+        "framings_correct": framings_correct,
+        "framings_total": len(scenario.tasks),
+        "speech_relevance_correct": speech_correct,
+        "speech_relevance_total": len(scenario.tasks),
+        "selection_correct": sum(e["selection_correct"] for e in episodes),
+        "selection_total": len(episodes),
+        "reproduction_success": sum(e["success"] for e in episodes),
+        "reproduction_total": len(episodes),
+        "reproduction_error_median": float(np.median(errors)) if errors else None,
+        "tasks": task_records,
+        "episodes": episodes,
+        "speech_source": speech_description,
+        "labels": [int(v) for v in labels],
+        "truth": truth,
+        "run_id": keys.run_id,
+        "scenario": scenario.name,
+        "variant": config.name,
+        "processes": procs,
+    }
+
+
+@dataclass(frozen=True)
+class RawDemonstration:
+    """A demonstration as drawn, with every hand position (shape (n, 2))."""
+
+    id: str
+    hand: np.ndarray
+    object_position: np.ndarray
+    speech: np.ndarray
+
+
+def raw_demonstrations(scenario, hearing, streams: SeedStreams) -> tuple[list[RawDemonstration], list]:
+    """What :func:`imitlang.experiment.make_demonstrations` draws, before
+    :class:`~imitlang.demonstration.Demonstration` drops the last position:
+    the same random draws in the same order, so the learner receives exactly
+    the demonstrations of ``evaluate``."""
+    plan = demonstration_plan(scenario, streams.demonstrations)
+    speech = hearing.hear_demonstrations([t.trigger_word for t in plan], streams.speech)
+    demos = []
+    for i, task in enumerate(plan):
+        obj = object_for_task(task, streams.demonstrations)
+        start = sample_region(scenario.hand_start, streams.demonstrations)
+        hand = demonstrate(task, start, obj, scenario.noise, streams.demonstrations)
+        demos.append(RawDemonstration(f"demo-{i:03d}", np.asarray(hand, float), np.asarray(obj, float),
+                                      np.asarray(speech[i], float)))
+    return demos, plan
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = role_parser(ROLE, __doc__.splitlines()[0])
+    add_experiment_options(parser)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", default=None, help="write the results here (default: none)")
+    parser.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the learner and robot")
+    parser.add_argument("--learn-timeout", type=float, default=300.0)
+    parser.add_argument("--episode-timeout", type=float, default=120.0)
+    args = parser.parse_args(argv)
+    os.environ.setdefault("RERUN_ANALYTICS", "off")
+    recorder = Recorder(args.run_id, args.record)
+    code = 0
+    with Service(ROLE, args.run_id, args.connect) as bus:
+        log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
+        processes_self = bus.info.model_dump()
+        try:
+            record = run(args, bus, recorder)
+            if not any(p["role"] == ROLE for p in record["processes"]):
+                record["processes"].append(processes_self)
+            if args.json:
+                Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+                Path(args.json).write_text(json.dumps(record, indent=2, default=float) + "\n")
+                log(ROLE, f"wrote {args.json}")
+            reason = "done"
+        except (RunFailed, TimeoutError, ValueError) as exc:
+            log(ROLE, f"failed: {exc}")
+            reason, code = f"failed: {exc}", 1
+        bus.state = "stopping"
+        bus.put(bus.keys.control, Control(command="stop", reason=reason))
+        time.sleep(0.2)
+    recorder.close()
+    log(ROLE, "stopped")
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

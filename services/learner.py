@@ -1,0 +1,244 @@
+"""The learner process: groups what it is shown, then drives the robot.
+
+Queryables (answered from the main thread, one reply each):
+``learner/setup`` (:class:`ExperimentSetup`), ``sound/*``, ``demo/*``,
+``learner/learn`` (replies :class:`LearnResult`), ``scene/*`` (replies
+:class:`SelectionMessage`) and ``status/learner``. Subscriptions:
+``robot/state`` (answered with ``robot/command`` for the same tick) and
+``control``. It never sees the task a scene is set for.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from imitlang.demonstration import Demonstration, context_vector
+from imitlang.experiment import SeedStreams
+from imitlang.learner import Learner, learner_config
+from imitlang.protocol import (Control, DemonstrationMessage, ExperimentSetup, LearnedTaskMessage, LearnRequest,
+                               LearnResult, RobotCommand, RobotState, SceneMessage, SelectionMessage, SoundMessage)
+from imitlang.recording import Recorder
+
+from .bus import Item, Service, log, role_parser
+
+ROLE = "learner"
+
+
+def _in_scene(policy, neighbours: np.ndarray, object_position: np.ndarray) -> np.ndarray:
+    """Samples of a task placed in the current scene through its framing, shape (n, 2)."""
+    origin = policy.framing.origins[0]
+    xy = policy.inputs[neighbours, :2]
+    return xy + object_position if origin == "object" else xy
+
+
+class LearnerService:
+    """State of the learner role between messages."""
+
+    def __init__(self, bus: Service, recorder: Recorder) -> None:
+        self.bus = bus
+        self.recorder = recorder
+        self.learner: Learner | None = None
+        self.setup: ExperimentSetup | None = None
+        self.demos: dict[str, DemonstrationMessage] = {}
+        self.sounds: dict[str, SoundMessage] = {}
+        self.tasks: list[LearnedTaskMessage] = []
+        self.episode: int | None = None
+        self.policy = None
+        self.object_position = None
+        self.commands: dict[int, RobotCommand] = {}
+        self.stopped = False
+        bus.status_extra = lambda: dict(sounds=len(self.sounds), demonstrations=len(self.demos),
+                                        tasks_found=len(self.tasks) if self.learner and self.learner.tasks else None,
+                                        tasks=self.tasks, episode=self.episode)
+
+    def handle(self, item: Item) -> None:
+        keys = self.bus.keys
+        if item.kind == "gone" and keys.last(item.key) == "demonstrator":
+            log(ROLE, "the demonstrator has gone; stopping")
+            self.stopped = True
+        elif item.kind in ("alive", "gone"):
+            return
+        elif item.key == keys.learner_setup:
+            self.on_setup(item)
+        elif item.key.startswith(keys.demo("")):
+            self.on_demo(item)
+        elif item.key.startswith(keys.sound("")):
+            message = self.bus.parse(SoundMessage, item)
+            if message is not None:
+                self.sounds[message.id] = message
+                self.bus.ack(item, message.id)
+        elif item.key == keys.learner_learn:
+            self.on_learn(item)
+        elif item.key.startswith(keys.scene("")):
+            self.on_scene(item)
+        elif item.key == keys.robot_state:
+            self.on_state(item)
+        elif item.key == keys.control:
+            if self.bus.parse(Control, item) is not None:
+                self.stopped = True
+        elif item.query is not None:
+            self.bus.reject(item, f"no handler for {item.key}")
+
+    def on_setup(self, item: Item) -> None:
+        setup = self.bus.parse(ExperimentSetup, item)
+        if setup is None:
+            return
+        try:
+            config = learner_config(setup.variant)
+        except ValueError as exc:
+            self.bus.reject(item, str(exc))
+            return
+        self.setup = setup
+        self.learner = Learner(config, SeedStreams.from_seed(setup.seed).learner)
+        self.demos.clear()
+        self.tasks = []
+        self.bus.state = "receiving demonstrations"
+        log(ROLE, f"set up: seed {setup.seed}, variant {setup.variant}, {setup.n_demonstrations} demonstrations")
+        self.bus.ack(item, "setup")
+
+    def on_demo(self, item: Item) -> None:
+        message = self.bus.parse(DemonstrationMessage, item)
+        if message is None:
+            return
+        try:
+            Demonstration(*message.arrays(), id=message.id)  # validates shapes and values
+        except ValueError as exc:
+            self.bus.reject(item, str(exc))
+            return
+        self.demos[message.id] = message
+        if item.query is not None:
+            self.bus.ack(item, message.id)
+
+    def on_learn(self, item: Item) -> None:
+        request = self.bus.parse(LearnRequest, item)
+        if request is None:
+            return
+        if self.learner is None:
+            self.bus.reject(item, "learn before learner/setup")
+            return
+        missing = [i for i in request.demonstration_ids if i not in self.demos]
+        if missing:
+            self.bus.reject(item, f"demonstrations not received: {missing}")
+            return
+        messages = sorted((self.demos[i] for i in request.demonstration_ids), key=lambda m: m.index)
+        demos = [Demonstration(*m.arrays(), id=m.id) for m in messages]
+        self.learner.demonstrations.clear()
+        for d in demos:
+            self.learner.add_demonstration(d)
+        self.bus.state = "grouping"
+        log(ROLE, f"grouping {len(demos)} demonstrations")
+        self.recorder.demonstrations(demos, self.learner.config.grouping.framings)
+        states = []
+
+        def observe(state):
+            states.append(state.step)
+            self.recorder.grouping_state(state)
+
+        result = self.learner.learn(observe)
+        self.tasks = [
+            LearnedTaskMessage(index=t.index, column=t.column, members=t.members.tolist(), framing=t.framing.name,
+                               speech_relevance=t.speech_relevance, speech_concentration=t.speech_concentration,
+                               speech_triggers=t.speech_triggers)
+            for t in self.learner.tasks
+        ]
+        lines = [f"**{result.n_tasks} tasks found**", ""] + [
+            f"- task {t.index}: demonstrations {t.members}, framing **{t.framing}**, "
+            f"speech {'triggers' if t.speech_triggers else 'irrelevant'} ({t.speech_relevance:.2f})"
+            for t in self.tasks]
+        self.recorder.grouping_result("\n".join(lines), states[-1] if states else 0)
+        self.bus.state = "ready"
+        log(ROLE, f"found {result.n_tasks} tasks after {len(states)} grouping states")
+        self.bus.reply(item, LearnResult(n_tasks=result.n_tasks, labels=[int(v) for v in result.labels],
+                                         certain_fraction=float(result.certain_fraction()), tasks=self.tasks,
+                                         steps=len(states)))
+
+    def on_scene(self, item: Item) -> None:
+        scene = self.bus.parse(SceneMessage, item)
+        if scene is None:
+            return
+        if self.learner is None or self.learner.regions is None:
+            self.bus.reject(item, "scene before the learner has grouped its demonstrations")
+            return
+        if len(scene.speech) != self.learner.n_speech:
+            self.bus.reject(item, f"speech vector of length {len(scene.speech)}, expected {self.learner.n_speech}")
+            return
+        context = context_vector(np.array(scene.hand_start), np.array(scene.object_position), np.array(scene.speech))
+        selection = self.learner.select(context)
+        self.policy = self.learner.policy(selection.task)
+        self.episode = scene.episode
+        self.object_position = np.array(scene.object_position)
+        self.commands = {}
+        self.bus.state = f"reproducing episode {scene.episode}"
+        self._selection_record = (selection.task, selection.framing.name, selection.log_scores)
+        self.bus.reply(item, SelectionMessage(episode=scene.episode, task=selection.task,
+                                              framing=selection.framing.name,
+                                              log_scores=[float(s) for s in selection.log_scores]))
+
+    def on_state(self, item: Item) -> None:
+        state = self.bus.parse(RobotState, item)
+        if state is None:
+            return
+        if state.episode != self.episode or self.policy is None:
+            self.bus.reject(item, f"state of episode {state.episode}, but the learner is on episode {self.episode}")
+            return
+        if state.tick in self.commands:  # the robot asks again: same answer, no new draw
+            self.bus.put(self.bus.keys.robot_command, self.commands[state.tick])
+            return
+        if state.tick != len(self.commands):
+            self.bus.reject(item, f"tick {state.tick} out of order, expected {len(self.commands)}")
+            return
+        hand = np.array(state.hand)
+        if state.tick == 0:
+            task, framing, scores = self._selection_record
+            text = (f"**episode {state.episode}**: selected task **{task}**, framing **{framing}**\n\n"
+                    + "\n".join(f"- log R of task {t}: {s:.1f}" for t, s in enumerate(scores)))
+            everything = np.arange(len(self.policy.inputs))
+            self.recorder.selection(state.episode, state.step, text,
+                                    _in_scene(self.policy, everything, np.array(state.object_position)))
+        prediction = self.policy.predict(hand, np.array(state.velocity), np.array(state.object_position))
+        command = RobotCommand(episode=state.episode, tick=state.tick,
+                               displacement=prediction.displacement.tolist(),
+                               direction=prediction.direction.tolist(), amplitude=float(prediction.amplitude))
+        self.commands[state.tick] = command
+        self.bus.put(self.bus.keys.robot_command, command)
+        self.recorder.prediction(state.episode, state.tick, state.step, hand, prediction.direction,
+                                 prediction.amplitude,
+                                 _in_scene(self.policy, prediction.neighbours, np.array(state.object_position)))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = role_parser(ROLE, __doc__.splitlines()[0]).parse_args(argv)
+    recorder = Recorder(args.run_id, args.record)
+    deadline = time.monotonic() + args.lifetime
+    with Service(ROLE, args.run_id, args.connect) as bus:
+        service = LearnerService(bus, recorder)
+        k = bus.keys
+        for key in (k.learner_setup, k.sound(), k.demo(), k.learner_learn, k.scene()):
+            bus.queryable(key)
+        bus.subscribe(k.robot_state)
+        bus.subscribe(k.control)
+        bus.watch(k.alive("demonstrator"))
+        bus.state = "waiting for the demonstrator"
+        log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
+        while not service.stopped:
+            if time.monotonic() > deadline:
+                log(ROLE, f"lifetime of {args.lifetime} s over; stopping")
+                break
+            item = bus.next(0.5)
+            if item is not None:
+                try:
+                    service.handle(item)
+                except Exception as exc:  # noqa: BLE001 - report and keep serving
+                    if item.query is not None:
+                        bus.reject(item, f"{type(exc).__name__}: {exc}")
+                    else:
+                        bus.reject(item, f"{type(exc).__name__}: {exc}")
+    recorder.close()
+    log(ROLE, "stopped")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
