@@ -1,0 +1,85 @@
+"""Message models and keys of the bus protocol (no Zenoh needed)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from imitlang import protocol as p
+
+
+def test_keys_live_under_the_run_prefix():
+    k = p.Keys("run-1")
+    assert k.demo("demo-003") == "imitlang/run-1/demo/demo-003"
+    assert k.scene(4) == "imitlang/run-1/scene/4"
+    assert k.episode() == "imitlang/run-1/episode/*"
+    assert k.robot_state == "imitlang/run-1/robot/state"
+    assert k.robot_command == "imitlang/run-1/robot/command"
+    assert k.error("learner") == "imitlang/run-1/error/learner"
+    assert k.alive("robot") == "imitlang/run-1/alive/robot"
+    assert k.status("learner") == "imitlang/run-1/status/learner"
+    assert k.last(k.scene(12)) == "12"
+
+
+@pytest.mark.parametrize("bad", ["", "a/b", "x*", "run 1", "**"])
+def test_run_ids_cannot_escape_the_prefix(bad):
+    with pytest.raises(ValueError, match="run id"):
+        p.Keys(bad)
+
+
+def test_demonstration_round_trip_is_exact():
+    rng = np.random.default_rng(0)
+    hand, obj, speech = rng.normal(size=(50, 2)), rng.normal(size=2), rng.uniform(size=3)
+    message = p.DemonstrationMessage.from_arrays("demo-000", 0, hand, obj, speech)
+    back = p.decode(p.DemonstrationMessage, p.encode(message))
+    h, o, s = back.arrays()
+    assert np.array_equal(h, hand) and np.array_equal(o, obj) and np.array_equal(s, speech)
+
+
+@pytest.mark.parametrize("payload, field", [
+    (b"not json", "DemonstrationMessage"),
+    (json.dumps({"id": "d", "index": 0, "hand": [[0, 0], [1, 1]], "object_position": [0, 0],
+                 "speech": [1.0]}), "hand"),
+    (json.dumps({"id": "d", "index": 0, "hand": [[0, 0]] * 3, "object_position": [0, "x"],
+                 "speech": [1.0]}), "object_position"),
+    (json.dumps({"id": "d", "index": 0, "hand": [[0, 0]] * 3, "object_position": [0, 0],
+                 "speech": [1.0], "task": "a"}), "task"),
+])
+def test_malformed_payloads_name_the_problem(payload, field):
+    with pytest.raises(p.ProtocolError, match=field):
+        p.decode(p.DemonstrationMessage, payload)
+
+
+def test_non_finite_numbers_are_rejected():
+    state = {"episode": 0, "tick": 0, "step": 0, "hand": [0.0, 0.0], "velocity": [0, 0], "object_position": [0, 0]}
+    p.decode(p.RobotState, json.dumps(state))
+    for bad in ("NaN", "Infinity"):
+        text = json.dumps(state).replace('"hand": [0.0', f'"hand": [{bad}')
+        with pytest.raises(p.ProtocolError, match="hand"):
+            p.decode(p.RobotState, text)
+
+
+def test_empty_payload():
+    with pytest.raises(p.ProtocolError, match="empty"):
+        p.decode(p.Ack, None)
+
+
+def test_scene_message_carries_no_task():
+    fields = set(p.SceneMessage.model_fields)
+    assert fields == {"episode", "hand_start", "object_position", "speech"}
+
+
+def test_every_model_exports_a_json_schema():
+    schemas = p.json_schemas()
+    assert {"DemonstrationMessage", "RobotState", "RobotCommand", "EpisodeOutcome", "StatusMessage",
+            "ErrorMessage"} <= set(schemas)
+    for schema in schemas.values():
+        json.dumps(schema)
+        assert schema["type"] == "object"
+
+
+def test_docs_carry_the_current_schemas():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "protocol.md").read_text()
+    assert p.schema_markdown() in doc, "run: python -m imitlang.protocol docs/protocol.md"

@@ -1,0 +1,95 @@
+"""The Rerun recorder, read back with rerun.chunk.RrdReader (no viewer)."""
+
+import collections
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("RERUN_ANALYTICS", "off")
+
+from imitlang.demonstration import Demonstration  # noqa: E402
+from imitlang.framing import FRAMINGS  # noqa: E402
+from imitlang.grouping import GroupingState  # noqa: E402
+from imitlang.recording import Recorder, palette, save_blueprint  # noqa: E402
+
+RERUN = str(Path(sys.executable).parent / "rerun")
+
+
+def read(path):
+    """Rows per entity and the values of each integer timeline per entity."""
+    from rerun.chunk import RrdReader
+
+    rows, times = collections.Counter(), collections.defaultdict(set)
+    for chunk in RrdReader(str(path)).stream():
+        rows[chunk.entity_path] += chunk.num_rows
+        batch = chunk.to_record_batch()
+        for i, field in enumerate(batch.schema):
+            if field.metadata and field.metadata.get(b"rerun:kind") == b"index" and str(field.type) == "int64":
+                times[(chunk.entity_path, field.name)].update(batch.column(i).to_pylist())
+    return rows, times
+
+
+def _demos(n=4):
+    rng = np.random.default_rng(1)
+    return [Demonstration(np.cumsum(rng.normal(size=(30, 2)) * 0.05, axis=0), rng.normal(size=2),
+                          rng.uniform(size=3), id=f"demo-{i}") for i in range(n)]
+
+
+def test_palette_is_stable():
+    assert palette([0, 1, 0]).shape == (3, 3)
+    assert (palette([0]) == palette([20])).all()
+
+
+def test_disabled_recorder_does_nothing(tmp_path):
+    rec = Recorder("x", None)
+    rec.grouping_state(GroupingState(0, np.ones((2, 2)), np.zeros(2), np.ones(2), np.ones((2, 2))))
+    rec.close()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_grouping_and_episode_read_back(tmp_path):
+    demos = _demos()
+    path = tmp_path / "learner.rrd"
+    rec = Recorder("run-x", path)
+    rec.demonstrations(demos, FRAMINGS[:2])
+    rng = np.random.default_rng(0)
+    for step in range(6):
+        m = rng.dirichlet(np.ones(4), size=4)
+        rec.grouping_state(GroupingState(step, m, rng.uniform(size=4), m.sum(axis=0), np.ones((4, 2))))
+    rec.grouping_result("**4 tasks**", 5)
+    p = np.cumsum(np.full((11, 2), 0.01), axis=0)
+    for tick in range(10):
+        rec.prediction(0, tick, tick, p[tick], np.array([1.0, 0.0]), 0.01, rng.normal(size=(30, 2)))
+        rec.robot_tick(0, tick, tick, p[: tick + 2], [0.5, 0.5])
+    rec.episode_end(0, 10, 10, p)
+    rec.result(0, 10, 10, "ok", {"success": True, "laps": 2.0, "reproduction_error": None})
+    rec.close()
+
+    rows, times = read(path)
+    assert rows["/grouping/memberships"] == 6
+    assert times[("/grouping/memberships", "grouping_step")] == set(range(6))
+    assert rows["/grouping/framing_object/demos"] == 7  # static strips + one colour row per step
+    assert rows["/reproduction/neighbours"] == 10
+    assert times[("/reproduction/hand", "tick")] == set(range(10))
+    assert rows["/episodes/ep_000/path"] == 1
+
+
+def test_merged_parts_keep_one_recording_and_the_blueprint(tmp_path):
+    a, b = Recorder("run-y", tmp_path / "a.rrd"), Recorder("run-y", tmp_path / "b.rrd")
+    a.grouping_result("from a", 0)
+    b.robot_tick(0, 0, 0, np.zeros((2, 2)), [0, 0])
+    a.close(), b.close()
+    save_blueprint(tmp_path / "bp.rrd", "run-y")
+    out = tmp_path / "run.rrd"
+    env = {**os.environ, "RERUN_ANALYTICS": "off"}
+    subprocess.run([RERUN, "rrd", "merge", *(str(tmp_path / f) for f in ("a.rrd", "b.rrd", "bp.rrd")), "-o", str(out)],
+                   check=True, env=env, capture_output=True, timeout=60)
+    assert subprocess.run([RERUN, "rrd", "verify", str(out)], env=env, capture_output=True, timeout=60).returncode == 0
+    rows, _ = read(out)
+    assert rows["/grouping/result"] == 1 and rows["/reproduction/hand"] == 1
+    printed = subprocess.run([RERUN, "rrd", "print", str(out)], env=env, capture_output=True, text=True, timeout=60)
+    assert "Blueprint" in printed.stdout + printed.stderr
