@@ -1,0 +1,174 @@
+"""The distributed experiment over a real local router with real processes.
+
+``imitlang run`` for one seed (on a copy of paper2010 with one reproduction
+scene per task, to keep the suite short), read back from its ``.rrd`` with
+``rerun.chunk.RrdReader``, and compared with the single-process
+``run_seed``; plus a role that rejects malformed input and keeps serving.
+"""
+
+import collections
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("RERUN_ANALYTICS", "off")
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parents[1]
+RERUN = str(Path(sys.executable).parent / "rerun")
+SEED = 0
+ENV = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONPATH": str(ROOT)}
+
+
+@pytest.fixture(scope="module")
+def scenario_file(tmp_path_factory):
+    from imitlang.scenario import load_scenario
+
+    data = json.loads(load_scenario("paper2010").to_json())
+    data["reproduction_scenes_per_task"] = 1
+    data["name"] = "paper2010-short"
+    path = tmp_path_factory.mktemp("scenario") / "short.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory, scenario_file):
+    """One whole ``imitlang run``: (out dir, run id, exit code, seconds, output)."""
+    out = tmp_path_factory.mktemp("recordings")
+    started = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario_file), "--seed", str(SEED),
+         "--speech", "oracle", "--out", str(out), "--run-id", "itest", "--timeout", "240"],
+        cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
+    return out, "itest", done.returncode, time.monotonic() - started, done.stdout + done.stderr
+
+
+def test_run_finds_the_tasks_and_leaves_both_files(run):
+    out, run_id, code, seconds, output = run
+    assert code == 0, output[-3000:]
+    record = json.loads((out / f"{run_id}.json").read_text())
+    assert record["tasks_found"] == 5 and record["ari"] == 1.0
+    assert {p["role"] for p in record["processes"]} == {"demonstrator", "learner", "robot"}
+    assert len({p["pid"] for p in record["processes"]}) == 3
+    assert len(record["episodes"]) == 5
+    for e in record["episodes"]:
+        assert {"selected_task", "framing", "success"} <= set(e)
+    verify = subprocess.run([RERUN, "rrd", "verify", str(out / f"{run_id}.rrd")], env=ENV, capture_output=True,
+                            timeout=60)
+    assert verify.returncode == 0, verify.stderr
+    assert not (out / f"{run_id}.parts").exists()
+    assert "ARI 1.000" in output
+
+
+def test_no_process_is_left_behind(run):
+    out, run_id, code, _, output = run
+    left = subprocess.run(["pgrep", "-f", f"--run {run_id}"], capture_output=True, text=True)
+    assert left.stdout.strip() == "", left.stdout
+
+
+def test_recording_holds_every_grouping_step_and_episode(run):
+    from rerun.chunk import RrdReader
+
+    out, run_id, code, _, output = run
+    assert code == 0, output[-3000:]
+    record = json.loads((out / f"{run_id}.json").read_text())
+    rows = collections.Counter()
+    steps, ticks = set(), collections.defaultdict(set)
+    for chunk in RrdReader(str(out / f"{run_id}.rrd")).stream():
+        rows[chunk.entity_path] += chunk.num_rows
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if chunk.entity_path == "/grouping/memberships":
+            steps.update(batch.column(names.index("grouping_step")).to_pylist())
+            data = batch.column(names.index("Tensor:data")).to_pylist()
+            assert all(d is not None for d in data)
+        if chunk.entity_path == "/reproduction/hand":
+            eps = batch.column(names.index("episode")).to_pylist()
+            tks = batch.column(names.index("tick")).to_pylist()
+            for e, t in zip(eps, tks):
+                ticks[e].add(t)
+    assert steps == set(range(51))
+    for path in ("/grouping/tension", "/grouping/mass", "/grouping/framing_absolute/demos",
+                 "/grouping/framing_object/demos"):
+        assert rows[path] >= 51, path
+    for e in record["episodes"]:
+        n = e["episode"]
+        assert ticks[n] == set(range(e["ticks"])), n
+        assert rows[f"/episodes/ep_{n:03d}/path"] == 1
+        assert rows[f"/episodes/ep_{n:03d}/score"] == 1
+    assert rows["/reproduction/neighbours"] == sum(e["ticks"] for e in record["episodes"])
+    assert rows["/reproduction/selection"] == len(record["episodes"])
+
+
+def test_distributed_run_matches_run_seed(run, scenario_file):
+    from imitlang.experiment import run_seed
+    from imitlang.learner import learner_config
+    from imitlang.oracle import OracleHearing
+    from imitlang.scenario import load_scenario
+
+    out, run_id, code, _, output = run
+    assert code == 0, output[-3000:]
+    record = json.loads((out / f"{run_id}.json").read_text())
+    scenario = load_scenario(str(scenario_file))
+    reference = run_seed(scenario, SEED, learner_config("default"), OracleHearing(scenario.trigger_words))
+    for key in reference:
+        assert key in record, key
+    for key in ("tasks_found", "ari", "certain_fraction", "tasks", "selection_correct", "reproduction_success"):
+        assert record[key] == reference[key], key
+    assert [e["ticks"] for e in record["episodes"]] == [e["ticks"] for e in reference["episodes"]]
+    assert [e["selected_task"] for e in record["episodes"]] == [e["selected_task"] for e in reference["episodes"]]
+
+
+def test_malformed_input_is_reported_and_the_learner_keeps_serving(tmp_path):
+    """A learner alone on a router: garbage on demo/<id> gives error/learner, then status still answers."""
+    import socket
+
+    import zenoh
+
+    from imitlang.protocol import ErrorMessage, Keys, StatusMessage, decode
+    from services.bus import client_config
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f"tcp/127.0.0.1:{port}"
+    procs = [subprocess.Popen([sys.executable, "-m", "services.router", "--listen", endpoint, "--lifetime", "60"],
+                              cwd=ROOT, env=ENV, start_new_session=True)]
+    try:
+        procs.append(subprocess.Popen([sys.executable, "-m", "services.learner", "--connect", endpoint, "--run", "bad",
+                                       "--lifetime", "60"], cwd=ROOT, env=ENV, start_new_session=True))
+        keys = Keys("bad")
+        with zenoh.open(client_config(endpoint, 10000)) as session:
+            errors = []
+            sub = session.declare_subscriber(keys.error("learner"),
+                                             lambda s: errors.append(decode(ErrorMessage, s.payload.to_bytes())))
+            deadline = time.monotonic() + 30
+            while not any(r.ok for r in session.liveliness().get(keys.alive("learner"), timeout=1.0)):
+                assert time.monotonic() < deadline, "learner did not come up"
+                time.sleep(0.1)
+            replies = list(session.get(keys.demo("demo-x"), payload=b'{"id": "demo-x", "hand": 3}', timeout=5.0))
+            assert replies and replies[0].err is not None
+            assert "hand" in replies[0].err.payload.to_bytes().decode()
+            session.put(keys.robot_state, b"{not json")
+            time.sleep(0.5)
+            assert len(errors) == 2 and "DemonstrationMessage" in errors[0].problem
+            assert errors[1].key == keys.robot_state
+            status = [decode(StatusMessage, r.ok.payload.to_bytes())
+                      for r in session.get(keys.status("learner"), timeout=5.0) if r.ok]
+            assert status and status[0].errors == 2 and status[0].role == "learner"
+            sub.undeclare()
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
