@@ -30,7 +30,7 @@ def _role(name: str):
     def handler(args: argparse.Namespace) -> int:
         import importlib
 
-        return importlib.import_module(f"services.{name}").main(args.role_argv)
+        return importlib.import_module(f"services.{name}").serve(args)
     return handler
 
 
@@ -90,9 +90,10 @@ def add_service_commands(subparsers) -> None:
 
     for name, text in (("learner", "the learner role"), ("robot", "the simulated robot role"),
                        ("demonstrator", "the demonstrator role (drives the experiment, writes the results)")):
-        p = subparsers.add_parser(name, help=text, add_help=False,
-                                  description=f"{text}; see `python -m services.{name} --help` for its options")
-        p.add_argument("role_argv", nargs=argparse.REMAINDER)
+        import importlib
+
+        p = subparsers.add_parser(name, help=text, description=text)
+        importlib.import_module(f"services.{name}").add_options(p)
         p.set_defaults(func=_role(name))
 
     status = subparsers.add_parser("status", help="ask the roles of a run what they hold and do")

@@ -32,7 +32,7 @@ from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcom
 from imitlang.recording import Recorder
 from imitlang.shapes import shape_scale
 
-from .bus import ALL_REPLIES, Service, log, role_parser
+from .bus import ALL_REPLIES, Service, add_role_options, log, role_parser
 
 ROLE = "demonstrator"
 EPISODE_LAPS = 2.0  # as experiment._episode_stop
@@ -250,15 +250,26 @@ def raw_demonstrations(scenario, hearing, streams: SeedStreams) -> tuple[list[Ra
     return demos, plan
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = role_parser(ROLE, __doc__.splitlines()[0])
+def add_options(parser, role_options: bool = True) -> None:
+    """The demonstrator's command-line options (``imitlang demonstrator``)."""
+    if role_options:
+        add_role_options(parser)
     add_experiment_options(parser)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", default=None, help="write the results here (default: none)")
     parser.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the learner and robot")
     parser.add_argument("--learn-timeout", type=float, default=300.0)
     parser.add_argument("--episode-timeout", type=float, default=120.0)
-    args = parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = role_parser(ROLE, __doc__.splitlines()[0])
+    add_options(parser, role_options=False)
+    return serve(parser.parse_args(argv))
+
+
+def serve(args) -> int:
+    """Run the demonstrator: the whole experiment of one seed; returns the exit code."""
     os.environ.setdefault("RERUN_ANALYTICS", "off")
     recorder = Recorder(args.run_id, args.record)
     code = 0

@@ -21,7 +21,7 @@ from imitlang.protocol import (Control, DemonstrationMessage, ExperimentSetup, L
                                LearnResult, RobotCommand, RobotState, SceneMessage, SelectionMessage, SoundMessage)
 from imitlang.recording import Recorder
 
-from .bus import Item, Service, log, role_parser
+from .bus import Item, Service, add_role_options, log, role_parser
 
 ROLE = "learner"
 
@@ -208,8 +208,17 @@ class LearnerService:
                                  _in_scene(self.policy, prediction.neighbours, np.array(state.object_position)))
 
 
+def add_options(parser) -> None:
+    """The learner's command-line options (``imitlang learner``)."""
+    add_role_options(parser)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = role_parser(ROLE, __doc__.splitlines()[0]).parse_args(argv)
+    return serve(role_parser(ROLE, __doc__.splitlines()[0]).parse_args(argv))
+
+
+def serve(args) -> int:
+    """Run the learner role until stopped; returns the exit code."""
     recorder = Recorder(args.run_id, args.record)
     deadline = time.monotonic() + args.lifetime
     with Service(ROLE, args.run_id, args.connect) as bus:

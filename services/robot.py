@@ -22,7 +22,7 @@ from imitlang.protocol import Control, EpisodeOutcome, EpisodeSetup, RobotComman
 from imitlang.recording import Recorder
 from imitlang.robot import SimulatedRobot
 
-from .bus import Item, Service, log, role_parser
+from .bus import Item, Service, add_role_options, log, role_parser
 
 ROLE = "robot"
 
@@ -122,11 +122,22 @@ class RobotService:
         return outcome
 
 
+def add_options(parser) -> None:
+    """The robot's command-line options (``imitlang robot``)."""
+    add_role_options(parser)
+    parser.add_argument("--resend", type=float, default=1.0, help="ask again for a command after this many s")
+    parser.add_argument("--give-up", type=float, default=30.0, help="end an episode with no command for this long")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = role_parser(ROLE, __doc__.splitlines()[0])
     parser.add_argument("--resend", type=float, default=1.0, help="ask again for a command after this many s")
     parser.add_argument("--give-up", type=float, default=30.0, help="end an episode with no command for this long")
-    args = parser.parse_args(argv)
+    return serve(parser.parse_args(argv))
+
+
+def serve(args) -> int:
+    """Run the robot role until stopped; returns the exit code."""
     recorder = Recorder(args.run_id, args.record)
     deadline = time.monotonic() + args.lifetime
     with Service(ROLE, args.run_id, args.connect) as bus:
