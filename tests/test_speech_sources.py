@@ -47,6 +47,32 @@ def test_synth_utterances_differ_and_are_described():
     assert len(src.other_words(SYNTH_WORDS)) >= 30
 
 
+def test_synthesis_is_deterministic():
+    from imitlang.speech.espeak import DETERMINISTIC, synthesize
+
+    if not DETERMINISTIC:
+        pytest.skip("no os.fork on this platform: espeak-ng output is not bit-reproducible")
+    a, _ = synthesize("flower", "en+m3", 160, 50, 50)
+    for _ in range(3):  # espeak-ng's own state advances with every synthesis
+        synthesize("triangle", "en+f2", 190, 30, 70)
+        b, _ = synthesize("flower", "en+m3", 160, 50, 50)
+        assert np.array_equal(a, b)
+
+
+def test_seeded_experiment_is_repeatable():
+    def run():
+        return hear_experiment(make_source("synthesizer", words=SYNTH_WORDS),
+                               ["flower", None, "point", "triangle", None],
+                               rng=np.random.default_rng(7), trigger_words=SYNTH_WORDS)
+
+    a, b = run(), run()
+    assert np.array_equal(a.demo_speech, b.demo_speech)
+    assert [s.word for s in a.demo_sounds] == [s.word for s in b.demo_sounds]
+    assert all(np.array_equal(x.wave, y.wave) for x, y in zip(a.environment, b.environment))
+    desc = a.description()["source"]
+    assert desc["kind"] == "synthesizer" and desc["deterministic"] is True
+
+
 def test_environment_composition():
     src = SynthesizerSource(words=SYNTH_WORDS)
     env = src.environment_sample(50, SYNTH_WORDS, np.random.default_rng(1))

@@ -4,9 +4,28 @@ No system package and no network: the wheel carries ``libespeak-ng.so`` and
 its data. The library is initialised once per process with synchronous
 output; a synth callback collects the 16-bit samples (22,050 Hz). espeak-ng
 is not thread-safe, so every call goes through one lock.
+
+Determinism. espeak-ng keeps synthesis state from one call to the next in
+function-static variables that no API call resets: the pitch-flutter phase
+(``Flutter_ix`` in ``wavegen.c``, advanced every 64 samples and never reset),
+the voice-roughness cycle counter and the automatic gain. Measured: "flower",
+voice en+m3, rate 160, pitch 50 synthesized five times in one process gave
+9700, 9704, 9713, 9704 and 9711 samples; ``espeak_ng_SetRandSeed`` and
+``espeak_Terminate`` + ``espeak_Initialize`` change nothing. The output is
+therefore a function of everything synthesized before in the process.
+
+So the process initialises espeak-ng once and never synthesizes itself:
+each call forks a child (POSIX), which synthesizes from that same initial
+state, sends the samples through a pipe and exits. Every call with the same
+text and settings then gives the same samples, bit for bit, in any process
+and whatever came before (about 20 ms a call, ~5 ms of which is the fork).
+Where ``os.fork`` is unavailable (Windows) synthesis runs in-process and is
+not bit-reproducible (:data:`DETERMINISTIC` is then False).
 """
 
 import ctypes
+import os
+import struct
 import threading
 
 import numpy as np
@@ -25,6 +44,13 @@ _CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_short), ctype
 
 _lock = threading.Lock()
 _state = {}
+
+DETERMINISTIC = hasattr(os, "fork")
+"""True where every synthesis runs in a forked child (bit-reproducible output)."""
+
+_UNKNOWN_VOICE = 1
+_SYNTH_FAILED = 2
+_HEADER = struct.Struct("<ii")  # status, espeak error code
 
 
 def _engine():
@@ -95,20 +121,70 @@ def synthesize(text, voice="en+m3", rate=160, pitch=50, pitch_range=50):
     """
     if not text or not text.strip():
         raise ValueError("cannot synthesize an empty text")
+    args = (text.encode("utf-8") + b"\0", voice.encode(), int(rate), int(pitch), int(pitch_range))
     with _lock:
         lib, sample_rate = _engine()
-        if lib.espeak_SetVoiceByName(voice.encode()) != 0:
-            raise ValueError(f"espeak-ng does not know the voice {voice!r}")
-        lib.espeak_SetParameter(PARAM_RATE, int(rate), 0)
-        lib.espeak_SetParameter(PARAM_PITCH, int(pitch), 0)
-        lib.espeak_SetParameter(PARAM_RANGE, int(pitch_range), 0)
-        chunks = _state["chunks"]
-        chunks.clear()
-        data = text.encode("utf-8") + b"\0"
-        err = lib.espeak_Synth(data, len(data), 0, _POS_CHARACTER, 0, _CHARS_UTF8, None, None)
-        lib.espeak_Synchronize()
-        if err != 0:
-            raise RuntimeError(f"espeak_Synth failed with error {err}")
-        samples = np.concatenate(chunks) if chunks else np.zeros(0, dtype=np.int16)
-        chunks.clear()
+        if DETERMINISTIC:
+            status, err, samples = _synth_forked(lib, *args)
+        else:  # pragma: no cover - non-POSIX
+            status, err, samples = _synth_here(lib, *args)
+    if status == _UNKNOWN_VOICE:
+        raise ValueError(f"espeak-ng does not know the voice {voice!r}")
+    if status != 0:
+        raise RuntimeError(f"espeak_Synth failed with error {err}")
     return samples.astype(np.float32) / 32768.0, sample_rate
+
+
+def _synth_here(lib, data, voice, rate, pitch, pitch_range):
+    """Synthesize in this process: (status, espeak error, int16 samples). Call under _lock."""
+    if lib.espeak_SetVoiceByName(voice) != 0:
+        return _UNKNOWN_VOICE, 0, np.zeros(0, dtype=np.int16)
+    lib.espeak_SetParameter(PARAM_RATE, rate, 0)
+    lib.espeak_SetParameter(PARAM_PITCH, pitch, 0)
+    lib.espeak_SetParameter(PARAM_RANGE, pitch_range, 0)
+    chunks = _state["chunks"]
+    chunks.clear()
+    err = lib.espeak_Synth(data, len(data), 0, _POS_CHARACTER, 0, _CHARS_UTF8, None, None)
+    lib.espeak_Synchronize()
+    samples = np.concatenate(chunks).astype(np.int16) if chunks else np.zeros(0, dtype=np.int16)
+    chunks.clear()
+    return (_SYNTH_FAILED if err != 0 else 0), int(err), samples
+
+
+def _synth_forked(lib, *args):
+    """Synthesize in a forked child, from the state right after initialisation."""
+    r, w = os.pipe()
+    try:
+        pid = os.fork()
+    except OSError:
+        os.close(r)
+        os.close(w)
+        raise
+    if pid == 0:  # child: synthesize, write header + samples, exit without cleanup
+        code = 0
+        try:
+            os.close(r)
+            status, err, samples = _synth_here(lib, *args)
+            view = memoryview(_HEADER.pack(status, err) + samples.tobytes())
+            while view:
+                view = view[os.write(w, view):]
+        except BaseException:  # noqa: BLE001 - nothing may escape a forked child
+            code = 1
+        finally:
+            os._exit(code)
+    os.close(w)
+    parts = []
+    try:
+        while True:
+            block = os.read(r, 1 << 16)
+            if not block:
+                break
+            parts.append(block)
+    finally:
+        os.close(r)
+        _, wait_status = os.waitpid(pid, 0)
+    payload = b"".join(parts)
+    if os.waitstatus_to_exitcode(wait_status) != 0 or len(payload) < _HEADER.size:
+        raise RuntimeError("espeak-ng synthesis child process failed")
+    status, err = _HEADER.unpack_from(payload)
+    return status, err, np.frombuffer(payload, dtype=np.int16, offset=_HEADER.size).copy()

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import espeak
 from .espeak import synthesize
 from .sound import Sound, make_silence, room_noise
 
@@ -468,6 +469,7 @@ class SynthesizerSource(SpeechSource):
         return {
             "kind": "synthesizer",
             "engine": "espeak-ng (espeakng-loader wheel, ctypes)",
+            "deterministic": espeak.DETERMINISTIC,
             "sample_rate": self.sample_rate,
             "voices": list(self.voices),
             "rate_wpm_range": list(self.rate_range),
