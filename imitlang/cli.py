@@ -118,8 +118,9 @@ def _progress(done: int, total: int, started: float, note: str = "") -> None:
         sys.stderr.write("\n")
 
 
-def print_table(records: list[dict], summary: dict, speech_note: str, out=sys.stdout) -> None:
+def print_table(records: list[dict], summary: dict, speech_note: str, out=None) -> None:
     """The per-seed results table and the summary."""
+    out = sys.stdout if out is None else out
     header = f"{'seed':>4} {'tasks':>5} {'ARI':>5} {'certain':>7} {'framing':>7} {'speech':>6} {'select':>6} {'reproduce':>9} {'error':>6}"
     print(header, file=out)
     for r in records:
