@@ -137,6 +137,11 @@ def launch(args) -> int:
     pgid = None
     started = time.monotonic()
     timeout = float(getattr(args, "timeout", 600.0))
+
+    def on_term(*_):  # so that the finally below kills the group
+        raise KeyboardInterrupt("terminated")
+
+    previous = signal.signal(signal.SIGTERM, on_term)
     try:
         def spawn(name: str, argv: list[str]) -> None:
             nonlocal pgid
@@ -175,7 +180,11 @@ def launch(args) -> int:
         print(f"\nwrote {rrd} and {results} in {time.monotonic() - started:.1f} s; "
               f"view it with: rerun {rrd}", flush=True)
         return 0
+    except KeyboardInterrupt:
+        print("[launcher] interrupted; stopping every process", file=sys.stderr, flush=True)
+        return 130
     finally:
+        signal.signal(signal.SIGTERM, previous)
         if pgid is not None and any(p.poll() is None for p in procs.values()):
             try:
                 os.killpg(pgid, signal.SIGKILL)
