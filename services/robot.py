@@ -100,7 +100,8 @@ class RobotService:
             self.bus.put(self.bus.keys.robot_state, self._state)
             command = self._command(setup.episode, tick)
             if command is None:
-                ended_by, detail = "error", f"no command for tick {tick} within {self.give_up} s"
+                ended_by = "error"
+                detail = ("stopped" if self.stopped else f"no command for tick {tick} within {self.give_up} s")
                 log(ROLE, detail)
                 break
             robot.apply(np.array(command.displacement))
