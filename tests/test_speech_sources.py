@@ -101,11 +101,9 @@ def _synth_rates():
 
 def test_synth_experiment_identifies_words():
     rates = _synth_rates()
-    assert np.mean(rates) >= 0.75, rates  # measured 0.82 over these 3 seeds
+    assert np.mean(rates) >= 0.75, rates  # measured 0.99 over these 3 seeds
 
 
-@pytest.mark.xfail(strict=False, reason="target 0.95 not yet reached on synthesized speech "
-                   "(measured 0.72-1.0 per seed): see docs/speech.md")
 def test_synth_experiment_reaches_target():
     assert np.mean(_synth_rates()) >= 0.95
 
@@ -179,8 +177,8 @@ def test_fsdd_parsing_and_no_reuse():
 
 
 @needs_fsdd
-@pytest.mark.xfail(strict=False, reason="measured 0.63-0.77 on held-out FSDD speakers, "
-                   "below the 0.95 target: see docs/speech.md")
+@pytest.mark.xfail(strict=False, reason="measured 0.80 (0.65-0.97 per seed) on held-out "
+                   "FSDD speakers, below the 0.95 target: k-medoids splits by speaker, see docs/speech.md")
 def test_fsdd_held_out_speakers_identify_words():
     rates = []
     for seed in range(3):

@@ -115,7 +115,8 @@ def _trim_frames(log_energy, top_db):
 
 
 def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
-                    mean_normalise=True, variance_normalise=True, trim=True, top_db=30.0):
+                    mean_normalise=True, variance_normalise=True, trim=True, top_db=30.0,
+                    n_mels=N_MELS):
     """MFCC trajectory of a sound wave.
 
     Parameters
@@ -139,6 +140,8 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
         are never trimmed.
     top_db : float, default 30
         Trimming threshold in dB.
+    n_mels : int, default :data:`N_MELS` (40)
+        Mel bands over 20 Hz-:data:`FMAX`.
 
     Returns
     -------
@@ -159,7 +162,7 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
     import librosa
 
     power = np.abs(librosa.stft(w, n_fft=N_FFT, hop_length=HOP, center=False)) ** 2
-    mel = librosa.feature.melspectrogram(S=power, sr=COMMON_RATE, n_mels=N_MELS,
+    mel = librosa.feature.melspectrogram(S=power, sr=COMMON_RATE, n_mels=int(n_mels),
                                          fmin=20.0, fmax=FMAX)
     log_mel = librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None)
     n_total = int(n_mfcc) + (1 if drop_c0 else 0)

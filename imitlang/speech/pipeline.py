@@ -99,6 +99,8 @@ class SpeechExperiment:
             "k": self.encoder.k,
             "prototype": self.encoder.prototype,
             "similarity": "exp(-dtw / scale)",
+            "features": {"n_mfcc": self.encoder.n_mfcc, "n_mels": self.encoder.n_mels,
+                         "normalise": self.encoder.normalise},
             "scale": self.encoder.scale_,
             "trigger_words": list(self.trigger_words),
             "n_environment": len(self.environment),
@@ -133,7 +135,7 @@ def hear_experiment(source, demo_words, *, n_environment=50, k=3, rng, trigger_w
         if w is not None and w not in trigger_words:
             raise ValueError(f"demonstration word {w!r} is not one of the trigger words {trigger_words}")
     environment = source.environment_sample(n_environment, trigger_words, rng)
-    encoder = SpeechEncoder(k=k).fit(environment, rng)
+    encoder = SpeechEncoder(k=k, **dict(getattr(source, "encoder_options", {}))).fit(environment, rng)
     exp = SpeechExperiment(source, trigger_words, encoder, environment, demo_words, [],
                            np.zeros((0, k)))
     exp.demo_sounds = [exp.utter(w, rng) for w in demo_words]

@@ -139,6 +139,14 @@ class SpeechEncoder:
     k : int, default 3
         Number of prototypes (paper: 3).
     n_mfcc : int, default 13
+    n_mels : int, default 40
+    normalise : {"utterance", "environment"}, default "utterance"
+        "utterance": per-utterance CMVN (best on synthesized speech, 0.99).
+        "environment": no per-utterance normalisation; each coefficient is
+        standardised by its mean and deviation over all frames of the fitted
+        environment sample (best on recorded FSDD speech, see docs/speech.md:
+        per-utterance mean removal erases the vowel colour that tells short
+        words apart).
     n_restarts : int, default 10
         k-medoids restarts.
     prototype : {"barycenter", "medoid"}, default "barycenter"
@@ -165,19 +173,38 @@ class SpeechEncoder:
 
     k: int = 3
     n_mfcc: int = 13
+    n_mels: int = 40
+    normalise: str = "utterance"
     n_restarts: int = 10
     prototype: str = "barycenter"
     n_dba_iter: int = 3
 
     def __post_init__(self):
+        if self.normalise not in ("environment", "utterance"):
+            raise ValueError(f"normalise must be 'environment' or 'utterance', got {self.normalise!r}")
         if self.prototype not in ("barycenter", "medoid"):
             raise ValueError(f"prototype must be 'barycenter' or 'medoid', got {self.prototype!r}")
         if int(self.k) < 1:
             raise ValueError(f"k must be >= 1, got {self.k}")
 
+    def _raw_trajectory(self, sound):
+        per_utterance = self.normalise == "utterance"
+        return mfcc_trajectory(sound.wave, sound.sample_rate, self.n_mfcc, n_mels=self.n_mels,
+                               mean_normalise=per_utterance, variance_normalise=per_utterance)
+
     def trajectory(self, sound):
-        """MFCC trajectory (n_frames, n_mfcc) of a :class:`~imitlang.speech.sources.Sound`."""
-        return mfcc_trajectory(sound.wave, sound.sample_rate, self.n_mfcc)
+        """MFCC trajectory (n_frames, n_mfcc) of a :class:`~imitlang.speech.sources.Sound`.
+
+        With ``normalise="environment"`` each coefficient is standardised by
+        the mean and standard deviation over all frames of the fitted
+        environment sample (so the encoder must be fitted first).
+        """
+        x = self._raw_trajectory(sound)
+        if self.normalise == "environment":
+            if not hasattr(self, "frame_mean_"):
+                raise RuntimeError("SpeechEncoder is not fitted: call fit(sounds, rng) first")
+            x = (x - self.frame_mean_) / self.frame_std_
+        return np.ascontiguousarray(x)
 
     def fit(self, sounds, rng=None):
         """Find k prototypes among the sampled environment sounds.
@@ -198,7 +225,14 @@ class SpeechEncoder:
             raise ValueError(f"need at least k={self.k} sounds to fit, got {len(sounds)}")
         if rng is None:
             rng = np.random.default_rng(0)
-        trajectories = [self.trajectory(s) for s in sounds]
+        trajectories = [self._raw_trajectory(s) for s in sounds]
+        if self.normalise == "environment":
+            frames = np.concatenate(trajectories)
+            self.frame_mean_ = frames.mean(axis=0)
+            std = frames.std(axis=0)
+            self.frame_std_ = np.where(std > 1e-8, std, 1.0)
+            trajectories = [np.ascontiguousarray((t - self.frame_mean_) / self.frame_std_)
+                            for t in trajectories]
         d = pairwise_dtw(trajectories)
         medoids, labels, _ = kmedoids(d, self.k, rng=rng, n_restarts=self.n_restarts)
         off = d[np.triu_indices(len(sounds), 1)]

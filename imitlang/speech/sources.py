@@ -74,6 +74,9 @@ class SpeechSource:
     ``description()``, ``_silence(rng)`` and ``_environment_utterance(word, rng)``.
     """
 
+    encoder_options = {}
+    """SpeechEncoder settings measured best for this kind of source (see docs/speech.md)."""
+
     def words(self):
         """Words this source can say, sorted. Returns list of str."""
         raise NotImplementedError
@@ -240,6 +243,10 @@ class WavDirectorySource(SpeechSource):
     ValueError
         For a speaker not present in the directory.
     """
+
+    encoder_options = {"n_mfcc": 8, "n_mels": 24, "normalise": "environment"}
+    """Recorded speech: 8 MFCC over 24 mel bands, environment-level standardisation
+    (FSDD held-out speakers 0.80 against 0.63 with per-utterance CMVN, 8 seeds)."""
 
     def __init__(self, path, mapping_file=None, prototype_speakers=None, utterance_speakers=None):
         self.path = Path(path)
