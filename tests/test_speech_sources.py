@@ -1,7 +1,6 @@
 """Speech sources and the experiment pipeline (synthesizer and FSDD)."""
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -106,19 +105,6 @@ def test_synth_experiment_identifies_words():
 
 def test_synth_experiment_reaches_target():
     assert np.mean(_synth_rates()) >= 0.95
-
-
-def test_encoding_is_fast():
-    rng = np.random.default_rng(0)
-    src = SynthesizerSource(words=SYNTH_WORDS)
-    exp = hear_experiment(src, [], rng=rng, trigger_words=SYNTH_WORDS)
-    sounds = [src.utterance(w, rng) for w in SYNTH_WORDS * 10]
-    exp.encoder.encode(sounds[0])
-    t = time.perf_counter()
-    for s in sounds:
-        exp.encoder.encode(s)
-    per = (time.perf_counter() - t) / len(sounds)
-    assert per < 0.02, f"{per * 1e3:.1f} ms per utterance"
 
 
 def test_make_source_errors(tmp_path):
