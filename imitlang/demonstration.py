@@ -15,7 +15,10 @@ import numpy as np
 from .framing import Framing, task_space
 from .policy import hand_velocity, policy_outputs
 
-__all__ = ["Demonstration", "context_vector", "CONTEXT_NAMES"]
+__all__ = ["Demonstration", "context_vector", "SPEECH_DIMS"]
+
+#: Where the speech vector sits in a context (see :func:`context_vector`).
+SPEECH_DIMS = slice(4, None)
 
 
 def context_vector(hand_start: np.ndarray, object_position: np.ndarray, speech: np.ndarray) -> np.ndarray:
@@ -32,11 +35,6 @@ def context_vector(hand_start: np.ndarray, object_position: np.ndarray, speech: 
     return np.concatenate([np.ravel(hand_start), np.ravel(object_position), np.ravel(speech)]).astype(float)
 
 
-def CONTEXT_NAMES(n_speech: int) -> list[str]:  # noqa: N802 - a name list, read like a constant
-    """Names of the context dimensions, as in :func:`context_vector`."""
-    return ["hand_x", "hand_y", "object_x", "object_y"] + [f"speech_{i + 1}" for i in range(n_speech)]
-
-
 @dataclass(frozen=True)
 class Demonstration:
     """One unlabeled demonstration.
@@ -50,12 +48,23 @@ class Demonstration:
         Static speech vector of the sound heard during the demonstration.
     id : str
         A name for logs; never used for learning.
+
+    Attributes
+    ----------
+    positions : array, shape (n_samples + 1, 2)
+        Every hand position as given.
+    hand : array, shape (n_samples, 2)
+        Positions of the samples: all but the last, which has no next
+        displacement.
+    velocity : array, shape (n_samples, 2)
+    outputs : array, shape (n_samples, 3)
     """
 
     hand: np.ndarray
     object_position: np.ndarray
     speech: np.ndarray
     id: str = ""
+    positions: np.ndarray = field(init=False, repr=False)
     velocity: np.ndarray = field(init=False, repr=False)
     outputs: np.ndarray = field(init=False, repr=False)
 
@@ -72,6 +81,7 @@ class Demonstration:
         for name, arr in (("hand", hand), ("object_position", obj), ("speech", speech)):
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"demonstration {self.id!r}: {name} contains NaN or infinity")
+        object.__setattr__(self, "positions", hand)
         object.__setattr__(self, "hand", hand[:-1])
         object.__setattr__(self, "object_position", obj)
         object.__setattr__(self, "speech", speech)

@@ -19,10 +19,10 @@ from .demonstrator import demonstrate, object_for_task, sample_region, shape_in_
 from .grouping import GroupingState
 from .ilogmr import ILOGMR, LocalPrediction
 from .learner import Learner, LearnerConfig
-from .metrics import adjusted_rand_index, majority_labels, reproduction_quality
+from .metrics import ReproductionQuality, adjusted_rand_index, majority_labels, reproduction_quality
 from .robot import SimulatedRobot
 from .scenario import Scenario, TaskSpec
-from .shapes import winding_angle
+from .shapes import distance_to_outline, shape_scale, winding_angle
 
 __all__ = [
     "Hearing",
@@ -33,8 +33,16 @@ __all__ = [
     "make_scenes",
     "reproduce",
     "laps_traced",
+    "IdealShape",
+    "EPISODE_LAPS",
+    "score_tasks",
+    "score_episode",
+    "seed_record",
     "run_seed",
 ]
+
+#: An episode ends once the hand has gone this many times round the scene's shape.
+EPISODE_LAPS = 2.0
 
 
 class Hearing(Protocol):
@@ -115,8 +123,6 @@ def make_scenes(scenario: Scenario, hearing: Hearing, streams: SeedStreams) -> l
 
 def laps_traced(path: np.ndarray, center: np.ndarray, outline_points: np.ndarray, scale: float) -> float:
     """Laps (unsigned) around ``center`` since the path first came near the outline."""
-    from .shapes import distance_to_outline
-
     near = np.flatnonzero(distance_to_outline(path, outline_points) < 0.25 * scale)
     return 0.0 if len(near) == 0 else abs(winding_angle(path[near[0]:], center)) / (2 * np.pi)
 
@@ -157,13 +163,140 @@ def reproduce(
     return robot.path
 
 
-def _episode_stop(task: TaskSpec, object_position: np.ndarray, laps: float = 2.0):
-    from .shapes import shape_scale
+@dataclass(frozen=True)
+class IdealShape:
+    """The shape a scene's task should trace, placed in the scene.
 
-    outline_points = shape_in_table(task, object_position)
-    center = np.mean(outline_points, axis=0)
-    scale = shape_scale(task.shape, task.size)
-    return lambda path: laps_traced(path, center, outline_points, scale) >= laps
+    Attributes
+    ----------
+    task : TaskSpec
+    outline : array, shape (n_vertices, 2)
+        Absolute coordinates.
+    center : array, shape (2,)
+    scale : float
+        The shape's radius, the unit of the reproduction error.
+    """
+
+    task: TaskSpec
+    outline: np.ndarray
+    center: np.ndarray
+    scale: float
+
+    @classmethod
+    def in_scene(cls, task: TaskSpec, object_position: np.ndarray) -> "IdealShape":
+        outline = shape_in_table(task, object_position)
+        return cls(task, outline, outline.mean(axis=0), shape_scale(task.shape, task.size))
+
+    def traced(self, path: np.ndarray, laps: float = EPISODE_LAPS) -> bool:
+        """Whether ``path`` has gone ``laps`` times round the shape (the episode's stop rule)."""
+        return laps_traced(path, self.center, self.outline, self.scale) >= laps
+
+    def quality(self, path: np.ndarray) -> ReproductionQuality:
+        """How well ``path`` reproduces the shape (:func:`imitlang.metrics.reproduction_quality`)."""
+        t = self.task
+        return reproduction_quality(path, self.outline, self.center, t.shape, t.size, t.direction)
+
+
+def score_tasks(
+    scenario: Scenario,
+    truth: list[str],
+    labels: np.ndarray,
+    framings: list[str],
+    speech_triggers: list[bool],
+    speech_relevance: list[float],
+) -> tuple[list[dict], int, int]:
+    """Framing and speech relevance of each true task.
+
+    Each true task is judged on the found task holding most of its
+    demonstrations.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    truth : list of str, length n_demos
+        True task of each demonstration.
+    labels : array of int, shape (n_demos,)
+        Found task of each demonstration.
+    framings, speech_triggers, speech_relevance : lists, length n_found
+        What the learner found for each of its tasks.
+
+    Returns
+    -------
+    records : list of dict
+        One per true task.
+    framings_correct, speech_relevance_correct : int
+    """
+    framings_correct = speech_correct = 0
+    records = []
+    for task in scenario.tasks:
+        found_of_members = [int(labels[i]) for i, name in enumerate(truth) if name == task.name]
+        found = max(set(found_of_members), key=found_of_members.count)
+        framing_ok = framings[found] == task.frame
+        speech_ok = speech_triggers[found] == (task.trigger_word is not None)
+        framings_correct += framing_ok
+        speech_correct += speech_ok
+        records.append({
+            "task": task.name,
+            "found_task": found,
+            "framing": framings[found],
+            "framing_correct": framing_ok,
+            "speech_relevance": round(float(speech_relevance[found]), 4),
+            "speech_triggers": bool(speech_triggers[found]),
+            "speech_relevance_correct": speech_ok,
+        })
+    return records, framings_correct, speech_correct
+
+
+def score_episode(scene: Scene, selected_task: str | None, framing: str, path: np.ndarray) -> dict:
+    """The results record of one reproduction scene (keys in ``docs/results.md``)."""
+    quality = IdealShape.in_scene(scene.task, scene.object_position).quality(path)
+    return {
+        "episode": scene.episode,
+        "task": scene.task.name,
+        "selected_task": selected_task,
+        "selection_correct": selected_task == scene.task.name,
+        "framing": framing,
+        "ticks": len(path) - 1,
+        "reproduction_error": quality.error,
+        "laps": round(quality.laps, 3),
+        "success": quality.success,
+    }
+
+
+def seed_record(
+    seed: int,
+    scenario: Scenario,
+    truth: list[str],
+    labels: np.ndarray,
+    n_tasks: int,
+    certain_fraction: float,
+    learned: tuple[list[str], list[bool], list[float]],
+    episodes: list[dict],
+) -> dict:
+    """The per-seed results record shared by ``evaluate`` and ``run``.
+
+    ``learned`` is, per found task, its framing name, its speech-trigger
+    verdict and its speech relevance.
+    """
+    task_records, framings_correct, speech_correct = score_tasks(scenario, truth, labels, *learned)
+    errors = [e["reproduction_error"] for e in episodes]
+    return {
+        "seed": seed,
+        "tasks_found": n_tasks,
+        "ari": adjusted_rand_index(truth, labels),
+        "certain_fraction": certain_fraction,
+        "framings_correct": framings_correct,
+        "framings_total": len(scenario.tasks),
+        "speech_relevance_correct": speech_correct,
+        "speech_relevance_total": len(scenario.tasks),
+        "selection_correct": sum(e["selection_correct"] for e in episodes),
+        "selection_total": len(episodes),
+        "reproduction_success": sum(e["success"] for e in episodes),
+        "reproduction_total": len(episodes),
+        "reproduction_error_median": float(np.median(errors)) if errors else None,
+        "tasks": task_records,
+        "episodes": episodes,
+    }
 
 
 def run_seed(
@@ -192,72 +325,19 @@ def run_seed(
         learner.add_demonstration(d)
     result = learner.learn(observer)
     found_as = majority_labels(result.labels, truth, result.n_tasks)
-    by_name = {t.name: t for t in scenario.tasks}
-
-    # Framing and speech relevance of each true task, judged on the found
-    # task holding most of its demonstrations.
-    framings_correct = speech_correct = 0
-    task_records = []
-    for task in scenario.tasks:
-        members = [i for i, name in enumerate(truth) if name == task.name]
-        labels = [int(result.labels[i]) for i in members]
-        found = max(set(labels), key=labels.count)
-        learned = learner.tasks[found]
-        framing_ok = learned.framing.name == task.frame
-        speech_ok = learned.speech_triggers == (task.trigger_word is not None)
-        framings_correct += framing_ok
-        speech_correct += speech_ok
-        task_records.append({
-            "task": task.name,
-            "found_task": found,
-            "framing": learned.framing.name,
-            "framing_correct": framing_ok,
-            "speech_relevance": round(learned.speech_relevance, 4),
-            "speech_triggers": learned.speech_triggers,
-            "speech_relevance_correct": speech_ok,
-        })
 
     episodes = []
     for scene in make_scenes(scenario, hearing, streams):
         selection = learner.select(scene.context)
-        selected_name = found_as[selection.task]
         robot = SimulatedRobot(scene.hand_start, scene.object_position)
-        path = reproduce(
-            learner.policy(selection.task), robot, scenario.reproduction_ticks,
-            stop=_episode_stop(scene.task, scene.object_position),
-        )
-        outline_points = shape_in_table(scene.task, scene.object_position)
-        quality = reproduction_quality(
-            path, outline_points, np.mean(outline_points, axis=0), scene.task.shape, scene.task.size,
-            scene.task.direction,
-        )
-        episodes.append({
-            "episode": scene.episode,
-            "task": scene.task.name,
-            "selected_task": selected_name,
-            "selection_correct": selected_name == scene.task.name,
-            "framing": selection.framing.name,
-            "ticks": len(path) - 1,
-            "reproduction_error": quality.error,
-            "laps": round(quality.laps, 3),
-            "success": quality.success,
-        })
+        shape = IdealShape.in_scene(scene.task, scene.object_position)
+        path = reproduce(learner.policy(selection.task), robot, scenario.reproduction_ticks, stop=shape.traced)
+        episodes.append(score_episode(scene, found_as[selection.task], selection.framing.name, path))
 
-    errors = [e["reproduction_error"] for e in episodes]
-    return {
-        "seed": seed,
-        "tasks_found": result.n_tasks,
-        "ari": adjusted_rand_index(truth, result.labels),
-        "certain_fraction": result.certain_fraction(),
-        "framings_correct": framings_correct,
-        "framings_total": len(scenario.tasks),
-        "speech_relevance_correct": speech_correct,
-        "speech_relevance_total": len(scenario.tasks),
-        "selection_correct": sum(e["selection_correct"] for e in episodes),
-        "selection_total": len(episodes),
-        "reproduction_success": sum(e["success"] for e in episodes),
-        "reproduction_total": len(episodes),
-        "reproduction_error_median": float(np.median(errors)) if errors else None,
-        "tasks": task_records,
-        "episodes": episodes,
-    }
+    learned = (
+        [t.framing.name for t in learner.tasks],
+        [t.speech_triggers for t in learner.tasks],
+        [t.speech_relevance for t in learner.tasks],
+    )
+    return seed_record(seed, scenario, truth, result.labels, result.n_tasks, result.certain_fraction(), learned,
+                       episodes)

@@ -10,12 +10,12 @@ every departure and its evidence).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
-from .demonstration import Demonstration
+from .demonstration import SPEECH_DIMS, Demonstration
 from .framing import FRAMINGS, Framing
 from .grouping import GroupingConfig, GroupingResult, GroupingState, group
 from .ilogmr import ILOGMR
@@ -172,9 +172,8 @@ class Learner:
         regions = fit_task_regions(
             contexts, result.labels, result.n_tasks, self.config.variance_floor, self.config.variance_prior
         )
-        speech = slice(4, None)
-        concentration = speech_relevance(regions, speech)
-        relevance = speech_switch_fraction(regions, contexts, result.labels, speech)
+        concentration = speech_relevance(regions, SPEECH_DIMS)
+        relevance = speech_switch_fraction(regions, contexts, result.labels, SPEECH_DIMS)
         self.grouping = result
         self.regions = regions
         self.tasks = [

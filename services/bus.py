@@ -15,14 +15,13 @@ import json
 import os
 import queue
 import socket
-import sys
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
 import zenoh
 
-from imitlang.protocol import (Ack, ErrorMessage, Keys, Message, ProcessInfo, ProtocolError, StatusMessage,
+from imitlang.protocol import (Ack, Control, ErrorMessage, Keys, Message, ProcessInfo, ProtocolError, StatusMessage,
                                decode, encode)
 
 __all__ = ["client_config", "router_config", "Service", "Item", "log"]
@@ -148,6 +147,22 @@ class Service:
             self.reply(item, message, error=True)
 
     # -- sending --------------------------------------------------------
+    def lifecycle(self, item: Item) -> bool | None:
+        """What every serving role does alike with liveliness news and ``control``.
+
+        Returns True when the role must stop (the demonstrator has gone, or a
+        valid stop arrived on ``control``), False for other liveliness news,
+        and None when the item is for the role's own handler.
+        """
+        if item.kind == "gone" and self.keys.last(item.key) == "demonstrator":
+            log(self.role, "the demonstrator has gone; stopping")
+            return True
+        if item.kind in ("alive", "gone"):
+            return False
+        if item.key == self.keys.control:
+            return self.parse(Control, item) is not None
+        return None
+
     def put(self, key: str, message: Message) -> None:
         """Publish reliably (blocking rather than dropping under congestion)."""
         publisher = self._publishers.get(key)

@@ -17,25 +17,22 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from imitlang.cli import add_experiment_options, experiment_setup
-from imitlang.demonstrator import demonstrate, object_for_task, sample_region, shape_in_table
-from imitlang.experiment import SeedStreams, demonstration_plan, make_scenes
-from imitlang.metrics import adjusted_rand_index, majority_labels, reproduction_quality
+from imitlang.experiment import (EPISODE_LAPS, IdealShape, SeedStreams, make_demonstrations, make_scenes,
+                                 score_episode, seed_record)
+from imitlang.metrics import adjusted_rand_index, majority_labels
 from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeScore, EpisodeSetup,
                                ExperimentSetup, LearnRequest, LearnResult, ProcessInfo, SceneMessage,
                                SelectionMessage, SoundMessage, StatusMessage, StopRule, decode)
 from imitlang.recording import Recorder
-from imitlang.shapes import shape_scale
 
 from .bus import ALL_REPLIES, Service, add_role_options, log, role_parser
 
 ROLE = "demonstrator"
-EPISODE_LAPS = 2.0  # as experiment._episode_stop
 
 
 class RunFailed(RuntimeError):
@@ -102,10 +99,10 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
     log(ROLE, "processes: " + ", ".join(f"{p['role']} pid {p['pid']} on {p['host']}" for p in procs))
 
     streams = SeedStreams.from_seed(args.seed)
-    demos, plan = raw_demonstrations(scenario, hearing, streams)
+    demos, plan = make_demonstrations(scenario, hearing, streams)
     truth = [t.name for t in plan]
     speech_description = hearing.description()
-    recorder.raw_demonstrations([d.id for d in demos], [d.hand for d in demos],
+    recorder.raw_demonstrations([d.id for d in demos], [d.positions for d in demos],
                                 np.array([d.object_position for d in demos]), np.array([d.speech for d in demos]),
                                 "```\n" + json.dumps(speech_description, indent=1, default=str) + "\n```")
 
@@ -124,7 +121,7 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
 
     bus.state = "demonstrating"
     for i, d in enumerate(demos):
-        bus.request(keys.demo(d.id), DemonstrationMessage.from_arrays(d.id, i, d.hand, d.object_position, d.speech),
+        bus.request(keys.demo(d.id), DemonstrationMessage.from_arrays(d.id, i, d.positions, d.object_position, d.speech),
                     Ack)
     log(ROLE, f"sent {len(demos)} demonstrations")
 
@@ -135,23 +132,6 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
     log(ROLE, f"learner found {result.n_tasks} tasks, ARI {adjusted_rand_index(truth, labels):.3f}")
     found_as = majority_labels(labels, truth, result.n_tasks)
 
-    framings_correct = speech_correct = 0
-    task_records = []
-    for task in scenario.tasks:
-        members = [i for i, name in enumerate(truth) if name == task.name]
-        member_labels = [int(labels[i]) for i in members]
-        found = max(set(member_labels), key=member_labels.count)
-        learned = result.tasks[found]
-        framing_ok = learned.framing == task.frame
-        speech_ok = learned.speech_triggers == (task.trigger_word is not None)
-        framings_correct += framing_ok
-        speech_correct += speech_ok
-        task_records.append({
-            "task": task.name, "found_task": found, "framing": learned.framing, "framing_correct": framing_ok,
-            "speech_relevance": round(learned.speech_relevance, 4), "speech_triggers": learned.speech_triggers,
-            "speech_relevance_correct": speech_ok,
-        })
-
     episodes = []
     step = 0
     for scene in make_scenes(scenario, hearing, streams):
@@ -161,11 +141,10 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
             SceneMessage(episode=scene.episode, hand_start=scene.hand_start.tolist(),
                          object_position=scene.object_position.tolist(), speech=scene.speech.tolist()),
             SelectionMessage, timeout=30.0)
-        outline = shape_in_table(scene.task, scene.object_position)
-        center = np.mean(outline, axis=0)
-        stop = StopRule(outline=outline.tolist(), center=center.tolist(),
-                        scale=shape_scale(scene.task.shape, scene.task.size), laps=EPISODE_LAPS)
-        recorder.ideal_shape(scene.episode, step, outline)
+        shape = IdealShape.in_scene(scene.task, scene.object_position)
+        stop = StopRule(outline=shape.outline.tolist(), center=shape.center.tolist(), scale=shape.scale,
+                        laps=EPISODE_LAPS)
+        recorder.ideal_shape(scene.episode, step, shape.outline)
         bus.request(keys.robot_setup(scene.episode),
                     EpisodeSetup(episode=scene.episode, hand_start=scene.hand_start.tolist(),
                                  object_position=scene.object_position.tolist(),
@@ -173,46 +152,27 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
         outcome = await_outcome(bus, scene.episode, args.episode_timeout)
         if outcome.ended_by == "error":
             raise RunFailed(f"episode {scene.episode}: {outcome.detail}")
-        path = np.array(outcome.path)
-        quality = reproduction_quality(path, outline, center, scene.task.shape, scene.task.size,
-                                       scene.task.direction)
         selected_name = found_as[selection.task]
-        score = EpisodeScore(
-            episode=scene.episode, task=scene.task.name, selected_task=selected_name,
-            selection_correct=selected_name == scene.task.name, framing=selection.framing, ticks=outcome.ticks,
-            reproduction_error=quality.error if np.isfinite(quality.error) else None,
-            laps=round(quality.laps, 3), success=bool(quality.success))
+        record = score_episode(scene, selected_name, selection.framing, np.array(outcome.path))
+        error = record["reproduction_error"]
+        score = EpisodeScore(**{**record, "reproduction_error": error if np.isfinite(error) else None})
         bus.put(keys.score(scene.episode), score)
-        record = score.model_dump()
-        record["reproduction_error"] = quality.error  # as evaluate writes it (may be inf)
         episodes.append(record)
         step += outcome.ticks + 1
         recorder.result(scene.episode, outcome.ticks, step - 1,
                         f"**episode {scene.episode}**: set for task **{scene.task.name}**, learner chose found "
                         f"task {selection.task} (= {selected_name}), framing {selection.framing}; "
-                        f"{outcome.ticks} ticks, ended by {outcome.ended_by}; error {quality.error:.3f}, "
-                        f"laps {quality.laps:.2f}: **{'success' if quality.success else 'failure'}**",
+                        f"{outcome.ticks} ticks, ended by {outcome.ended_by}; error {error:.3f}, "
+                        f"laps {record['laps']:.2f}: **{'success' if record['success'] else 'failure'}**",
                         record)
         log(ROLE, f"episode {scene.episode}: task {scene.task.name} -> {selected_name} ({selection.framing}), "
-                  f"{outcome.ticks} ticks, {'success' if quality.success else 'failure'}")
+                  f"{outcome.ticks} ticks, {'success' if record['success'] else 'failure'}")
 
-    errors = [e["reproduction_error"] for e in episodes]
+    learned = ([t.framing for t in result.tasks], [t.speech_triggers for t in result.tasks],
+               [t.speech_relevance for t in result.tasks])
     return {
-        "seed": args.seed,
-        "tasks_found": result.n_tasks,
-        "ari": adjusted_rand_index(truth, labels),
-        "certain_fraction": result.certain_fraction,
-        "framings_correct": framings_correct,
-        "framings_total": len(scenario.tasks),
-        "speech_relevance_correct": speech_correct,
-        "speech_relevance_total": len(scenario.tasks),
-        "selection_correct": sum(e["selection_correct"] for e in episodes),
-        "selection_total": len(episodes),
-        "reproduction_success": sum(e["success"] for e in episodes),
-        "reproduction_total": len(episodes),
-        "reproduction_error_median": float(np.median(errors)) if errors else None,
-        "tasks": task_records,
-        "episodes": episodes,
+        **seed_record(args.seed, scenario, truth, labels, result.n_tasks, result.certain_fraction, learned,
+                      episodes),
         "speech_source": speech_description,
         "labels": [int(v) for v in labels],
         "truth": truth,
@@ -221,33 +181,6 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
         "variant": config.name,
         "processes": procs,
     }
-
-
-@dataclass(frozen=True)
-class RawDemonstration:
-    """A demonstration as drawn, with every hand position (shape (n, 2))."""
-
-    id: str
-    hand: np.ndarray
-    object_position: np.ndarray
-    speech: np.ndarray
-
-
-def raw_demonstrations(scenario, hearing, streams: SeedStreams) -> tuple[list[RawDemonstration], list]:
-    """What :func:`imitlang.experiment.make_demonstrations` draws, before
-    :class:`~imitlang.demonstration.Demonstration` drops the last position:
-    the same random draws in the same order, so the learner receives exactly
-    the demonstrations of ``evaluate``."""
-    plan = demonstration_plan(scenario, streams.demonstrations)
-    speech = hearing.hear_demonstrations([t.trigger_word for t in plan], streams.speech)
-    demos = []
-    for i, task in enumerate(plan):
-        obj = object_for_task(task, streams.demonstrations)
-        start = sample_region(scenario.hand_start, streams.demonstrations)
-        hand = demonstrate(task, start, obj, scenario.noise, streams.demonstrations)
-        demos.append(RawDemonstration(f"demo-{i:03d}", np.asarray(hand, float), np.asarray(obj, float),
-                                      np.asarray(speech[i], float)))
-    return demos, plan
 
 
 def add_options(parser, role_options: bool = True) -> None:

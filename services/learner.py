@@ -17,7 +17,7 @@ import numpy as np
 from imitlang.demonstration import Demonstration, context_vector
 from imitlang.experiment import SeedStreams
 from imitlang.learner import Learner, learner_config
-from imitlang.protocol import (Control, DemonstrationMessage, ExperimentSetup, LearnedTaskMessage, LearnRequest,
+from imitlang.protocol import (DemonstrationMessage, ExperimentSetup, LearnedTaskMessage, LearnRequest,
                                LearnResult, RobotCommand, RobotState, SceneMessage, SelectionMessage, SoundMessage)
 from imitlang.recording import Recorder
 
@@ -55,11 +55,9 @@ class LearnerService:
 
     def handle(self, item: Item) -> None:
         keys = self.bus.keys
-        if item.kind == "gone" and keys.last(item.key) == "demonstrator":
-            log(ROLE, "the demonstrator has gone; stopping")
-            self.stopped = True
-        elif item.kind in ("alive", "gone"):
-            return
+        stop = self.bus.lifecycle(item)
+        if stop is not None:
+            self.stopped = self.stopped or stop
         elif item.key == keys.learner_setup:
             self.on_setup(item)
         elif item.key.startswith(keys.demo("")):
@@ -75,9 +73,6 @@ class LearnerService:
             self.on_scene(item)
         elif item.key == keys.robot_state:
             self.on_state(item)
-        elif item.key == keys.control:
-            if self.bus.parse(Control, item) is not None:
-                self.stopped = True
         elif item.query is not None:
             self.bus.reject(item, f"no handler for {item.key}")
 

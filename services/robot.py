@@ -18,7 +18,7 @@ from collections import deque
 import numpy as np
 
 from imitlang.experiment import laps_traced
-from imitlang.protocol import Control, EpisodeOutcome, EpisodeSetup, RobotCommand, RobotState, encode
+from imitlang.protocol import EpisodeOutcome, EpisodeSetup, RobotCommand, RobotState, encode
 from imitlang.recording import Recorder
 from imitlang.robot import SimulatedRobot
 
@@ -45,11 +45,9 @@ class RobotService:
 
     def handle(self, item: Item) -> None:
         keys = self.bus.keys
-        if item.kind == "gone" and keys.last(item.key) == "demonstrator":
-            log(ROLE, "the demonstrator has gone; stopping")
-            self.stopped = True
-        elif item.kind in ("alive", "gone"):
-            return
+        stop = self.bus.lifecycle(item)
+        if stop is not None:
+            self.stopped = self.stopped or stop
         elif item.key == keys.robot_command:
             command = self.bus.parse(RobotCommand, item)
             if command is not None:
@@ -59,9 +57,6 @@ class RobotService:
             if setup is not None:
                 self.pending.append(setup)
                 self.bus.ack(item, str(setup.episode))
-        elif item.key == keys.control:
-            if self.bus.parse(Control, item) is not None:
-                self.stopped = True
         elif item.query is not None:
             self.bus.reject(item, f"no handler for {item.key}")
 

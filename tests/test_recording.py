@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 

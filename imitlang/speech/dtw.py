@@ -31,13 +31,18 @@ def _check_trajectory(x, name):
     return x
 
 
-def _accumulate(x, y, backtrack):
+def _dtw(x, y, backtrack):
+    """Validated DTW of two trajectories: (normalised distance, path or None)."""
     import librosa
 
+    x = _check_trajectory(x, "x")
+    y = _check_trajectory(y, "y")
     if x.shape[1] != y.shape[1]:
         raise ValueError(f"trajectories have different feature counts: {x.shape[1]} and {y.shape[1]}")
     cost = cdist(x, y, metric="euclidean")
-    return librosa.sequence.dtw(C=cost, weights_mul=_STEP_WEIGHTS, backtrack=backtrack)
+    result = librosa.sequence.dtw(C=cost, weights_mul=_STEP_WEIGHTS, backtrack=backtrack)
+    acc, path = result if backtrack else (result, None)
+    return float(acc[-1, -1] / (x.shape[0] + y.shape[0])), path
 
 
 def dtw_distance(x, y):
@@ -54,10 +59,7 @@ def dtw_distance(x, y):
         Accumulated weighted Euclidean cost of the optimal alignment divided
         by ``n_frames_x + n_frames_y``; >= 0.
     """
-    x = _check_trajectory(x, "x")
-    y = _check_trajectory(y, "y")
-    acc = _accumulate(x, y, backtrack=False)
-    return float(acc[-1, -1] / (x.shape[0] + y.shape[0]))
+    return _dtw(x, y, backtrack=False)[0]
 
 
 def dtw_path(x, y):
@@ -75,10 +77,8 @@ def dtw_path(x, y):
     distance : float
         As :func:`dtw_distance`.
     """
-    x = _check_trajectory(x, "x")
-    y = _check_trajectory(y, "y")
-    acc, path = _accumulate(x, y, backtrack=True)
-    return np.ascontiguousarray(path[::-1]), float(acc[-1, -1] / (x.shape[0] + y.shape[0]))
+    distance, path = _dtw(x, y, backtrack=True)
+    return np.ascontiguousarray(path[::-1]), distance
 
 
 def pairwise_dtw(trajectories):
