@@ -90,6 +90,25 @@ class ILOGMR:
         self.n_neighbours = min(n_neighbours, len(self.inputs))
         self._tree = cKDTree(self.inputs)
 
+    def in_scene(self, indices: np.ndarray, object_position: np.ndarray) -> np.ndarray:
+        """Hand positions of samples as the framing places them in the current scene.
+
+        A sample of an object-framed task sits where it was relative to its
+        own object; placed in this scene it sits at that offset from this
+        scene's object.
+
+        Parameters
+        ----------
+        indices : array of int, shape (n,)
+        object_position : array, shape (2,)
+
+        Returns
+        -------
+        positions : array, shape (n, 2)
+        """
+        xy = self.inputs[indices, :2]
+        return xy + np.asarray(object_position) if self.framing.origins[0] == "object" else xy
+
     def query(self, hand: np.ndarray, velocity: np.ndarray, object_position: np.ndarray) -> np.ndarray:
         """The current state in the task space, shape (n_inputs,)."""
         return task_space(self.framing, np.atleast_2d(hand), np.atleast_2d(velocity), np.asarray(object_position),

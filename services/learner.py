@@ -26,13 +26,6 @@ from .bus import Item, Service, add_role_options, log, role_parser
 ROLE = "learner"
 
 
-def _in_scene(policy, neighbours: np.ndarray, object_position: np.ndarray) -> np.ndarray:
-    """Samples of a task placed in the current scene through its framing, shape (n, 2)."""
-    origin = policy.framing.origins[0]
-    xy = policy.inputs[neighbours, :2]
-    return xy + object_position if origin == "object" else xy
-
-
 class LearnerService:
     """State of the learner role between messages."""
 
@@ -191,7 +184,7 @@ class LearnerService:
                     + "\n".join(f"- log R of task {t}: {s:.1f}" for t, s in enumerate(scores)))
             everything = np.arange(len(self.policy.inputs))
             self.recorder.selection(state.episode, state.step, text,
-                                    _in_scene(self.policy, everything, np.array(state.object_position)))
+                                    self.policy.in_scene(everything, np.array(state.object_position)))
         prediction = self.policy.predict(hand, np.array(state.velocity), np.array(state.object_position))
         command = RobotCommand(episode=state.episode, tick=state.tick,
                                displacement=prediction.displacement.tolist(),
@@ -200,7 +193,7 @@ class LearnerService:
         self.bus.put(self.bus.keys.robot_command, command)
         self.recorder.prediction(state.episode, state.tick, state.step, hand, prediction.direction,
                                  prediction.amplitude,
-                                 _in_scene(self.policy, prediction.neighbours, np.array(state.object_position)))
+                                 self.policy.in_scene(prediction.neighbours, np.array(state.object_position)))
 
 
 def add_options(parser) -> None:
