@@ -29,7 +29,7 @@ os.environ.setdefault("RERUN_ANALYTICS", "off")
 import rerun as rr  # noqa: E402
 import rerun.blueprint as rrb  # noqa: E402
 
-__all__ = ["APP_ID", "Recorder", "blueprint", "palette", "save_blueprint"]
+__all__ = ["APP_ID", "Recorder", "blueprint", "episode_timeline", "palette", "save_blueprint"]
 
 APP_ID = "imitlang"
 PATH_EVERY = 4  # the growing hand path is re-logged every this many ticks
@@ -39,6 +39,11 @@ _TAB20 = np.array([
     (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207), (174, 199, 232), (255, 187, 120),
     (152, 223, 138), (255, 152, 150), (197, 176, 213), (196, 156, 148), (247, 182, 210), (199, 199, 199),
     (219, 219, 141), (158, 218, 229)], dtype=np.uint8)
+
+
+def episode_timeline(episode: int) -> str:
+    """The timeline of one episode alone, e.g. ``episode_03``."""
+    return f"episode_{int(episode):02d}"
 
 
 def palette(labels: Sequence[int]) -> np.ndarray:
@@ -121,6 +126,7 @@ class Recorder:
         self.rec.set_time("reproduction_tick", sequence=int(step))
         self.rec.set_time("episode", sequence=int(episode))
         self.rec.set_time("tick", sequence=int(tick))
+        self.rec.set_time(episode_timeline(episode), sequence=int(tick))
 
     # -- demonstrations and grouping (learner) --------------------------
     def demonstrations(self, demos, framings, entity: str = "grouping") -> None:

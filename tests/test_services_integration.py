@@ -94,6 +94,9 @@ def test_recording_holds_every_grouping_step_and_episode(run):
             tks = batch.column(names.index("tick")).to_pylist()
             for e, t in zip(eps, tks):
                 ticks[e].add(t)
+            for e in set(eps):  # each episode also has a timeline of its own
+                own = batch.column(names.index(f"episode_{e:02d}")).to_pylist()
+                assert [t for t, ep in zip(own, eps) if ep == e] == [t for t, ep in zip(tks, eps) if ep == e]
     assert steps == set(range(51))
     for path in ("/grouping/tension", "/grouping/mass", "/grouping/framing_absolute/demos",
                  "/grouping/framing_object/demos"):
