@@ -56,3 +56,17 @@ def test_audio_from_the_synthesizer(tmp_path):
     assert results["speech"]["source"]["kind"] == "synthesizer"
     for s in results["seeds"]:
         assert s["ari"] == 1.0 and s["tasks_found"] == 5  # grouping never uses speech
+
+
+def test_a_trigger_word_missing_from_the_speech_dir_lists_the_words_there(tmp_path, capsys):
+    import numpy as np
+    import soundfile
+
+    rng = np.random.default_rng(0)
+    for word in ("apple", "river"):
+        for take in range(3):
+            soundfile.write(tmp_path / f"{word}_anna_{take}.wav", 0.1 * rng.standard_normal(4000), 8000)
+    code = main(["evaluate", "--seeds", "0", "--speech-dir", str(tmp_path), "--trigger-words", "apple,5,9"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "['5', '9']" in err and "apple" in err and "river" in err
