@@ -39,6 +39,9 @@ class LearnerConfig:
     variance_prior : float
         Pseudo-count of the shrinkage of task-region variances towards the
         pooled variance (:func:`imitlang.selection.fit_task_regions`; 0 as printed).
+    predictive : bool
+        Score task regions with the Student-t posterior predictive instead of
+        the Gaussian (False as printed).
     n_neighbours, n_components : int
         N and M of ILO-GMR (II-E).
     speech_switch_threshold : float
@@ -51,9 +54,10 @@ class LearnerConfig:
     grouping: GroupingConfig
     variance_floor: float
     variance_prior: float = 0.0
+    predictive: bool = False
     n_neighbours: int = 30
     n_components: int = 2
-    speech_switch_threshold: float = 0.25
+    speech_switch_threshold: float = 0.4
 
 
 VARIANTS: dict[str, LearnerConfig] = {
@@ -76,6 +80,7 @@ VARIANTS: dict[str, LearnerConfig] = {
         ),
         variance_floor=0.05,
         variance_prior=2.0,
+        predictive=True,
     ),
 }
 
@@ -170,7 +175,8 @@ class Learner:
         result = group(self.demonstrations, self.config.grouping, self.rng, observer)
         contexts = np.array([d.context for d in self.demonstrations])
         regions = fit_task_regions(
-            contexts, result.labels, result.n_tasks, self.config.variance_floor, self.config.variance_prior
+            contexts, result.labels, result.n_tasks, self.config.variance_floor, self.config.variance_prior,
+            self.config.predictive,
         )
         concentration = speech_relevance(regions, SPEECH_DIMS)
         relevance = speech_switch_fraction(regions, contexts, result.labels, SPEECH_DIMS)

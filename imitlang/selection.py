@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import gammaln
 
 __all__ = [
     "TaskRegions",
@@ -41,11 +42,15 @@ class TaskRegions:
     variances : array, shape (n_tasks, n_context)
     pooled_variance : array, shape (n_context,)
         Variance of each context dimension over all demonstrations.
+    dof : array, shape (n_tasks,), optional
+        Degrees of freedom of a Student-t density per task in place of the
+        Gaussian (None, as printed).
     """
 
     means: np.ndarray
     variances: np.ndarray
     pooled_variance: np.ndarray
+    dof: np.ndarray | None = None
 
     @property
     def n_tasks(self) -> int:
@@ -58,6 +63,7 @@ def fit_task_regions(
     n_tasks: int,
     variance_floor: float = 0.0,
     variance_prior: float = 0.0,
+    predictive: bool = False,
 ) -> TaskRegions:
     """Mean and variance of each context dimension for each task (II-D).
 
@@ -78,6 +84,13 @@ def fit_task_regions(
         demonstrations give variances off by a factor of several by chance; in
         a dimension that does not matter (the hand's start, in paper2010) that
         chance alone would decide the selection. 0 as printed.
+    predictive : bool
+        Score with the posterior predictive of a Normal of unknown mean and
+        variance, the variance prior above being its inverse-gamma part: a
+        Student-t with ``n + nu - 1`` degrees of freedom and squared scale
+        ``sigma^2 (1 + 1/n)``. Its tails are polynomial, so a scene a few
+        chance standard deviations out in a dimension estimated from four
+        demonstrations costs a few nats, not tens. False: the Gaussian of II-D.
 
     Returns
     -------
@@ -96,13 +109,19 @@ def fit_task_regions(
         variances[t] = rows.var(axis=0)
     n = counts[:n_tasks, None]
     variances = (n * variances + variance_prior * pooled) / (n + variance_prior)
+    dof = None
+    if predictive:
+        variances = variances * (1 + 1 / n)
+        dof = np.maximum(counts[:n_tasks] + variance_prior - 1, 1.0).astype(float)
     variances = np.maximum(variances, variance_floor * pooled)
     variances = np.maximum(variances, 1e-12 * (pooled + 1e-12))
-    return TaskRegions(means, variances, pooled)
+    return TaskRegions(means, variances, pooled, dof)
 
 
 def log_relevance(regions: TaskRegions, context: np.ndarray) -> np.ndarray:
     """``log R_t = sum_d log N(s_d; mu_dt, sigma_dt^2)`` for each task (II-D).
+
+    With ``regions.dof`` set, each factor is a Student-t density instead.
 
     Parameters
     ----------
@@ -117,7 +136,11 @@ def log_relevance(regions: TaskRegions, context: np.ndarray) -> np.ndarray:
     if context.shape != regions.means.shape[1:]:
         raise ValueError(f"context must have shape {regions.means.shape[1:]}, got {context.shape}")
     z2 = (context[None, :] - regions.means) ** 2 / regions.variances
-    return -0.5 * np.sum(z2 + np.log(2 * np.pi * regions.variances), axis=1)
+    if regions.dof is None:
+        return -0.5 * np.sum(z2 + np.log(2 * np.pi * regions.variances), axis=1)
+    nu = regions.dof[:, None]
+    log_norm = gammaln((nu + 1) / 2) - gammaln(nu / 2) - 0.5 * np.log(nu * np.pi * regions.variances)
+    return np.sum(log_norm - (nu + 1) / 2 * np.log1p(z2 / nu), axis=1)
 
 
 def select_task(regions: TaskRegions, context: np.ndarray) -> int:

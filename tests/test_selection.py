@@ -56,3 +56,22 @@ def test_speech_switch_fraction_tells_which_task_speech_triggers():
     fraction = speech_switch_fraction(regions, ctx, labels, slice(1, None))
     assert fraction[0] > 0.25 and fraction[1] > 0.25
     assert fraction[2] < 0.25
+
+
+def test_predictive_scores_are_student_t_log_densities():
+    from scipy.stats import t as student
+
+    ctx, labels = _contexts()
+    regions = fit_task_regions(ctx, labels, 2, variance_prior=2.0, predictive=True)
+    q = np.array([0.3, 0.9])
+    pooled = ctx.var(axis=0)
+    expected = []
+    for task in (0, 1):
+        rows = ctx[labels == task]
+        var = (3 * rows.var(axis=0) + 2.0 * pooled) / 5 * (1 + 1 / 3)
+        expected.append(np.sum(student.logpdf(q, df=3 + 2.0 - 1, loc=rows.mean(axis=0), scale=np.sqrt(var))))
+    np.testing.assert_allclose(log_relevance(regions, q), expected)
+    # Polynomial tails: ten scales out costs far less than under the Gaussian.
+    gaussian = fit_task_regions(ctx, labels, 2, variance_prior=2.0)
+    far = np.array([0.0, 1.0 + 10 * np.sqrt(gaussian.variances[0, 1])])
+    assert log_relevance(regions, far)[0] > log_relevance(gaussian, far)[0] + 20
