@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from imitlang.speech import (SpeechEncoder, Sound, dtw_distance, kmedoids, make_silence,
-                             mfcc_trajectory, pairwise_dtw)
+                             mfcc_trajectory, pairwise_dtw, softmax_similarity, spectral_clusters)
 
 
 def _tone_word(rng, sr=16000, stretch=1.0):
@@ -110,5 +110,60 @@ def test_encoder_on_tone_words_and_silence():
     v0 = enc.encode(Sound(np.zeros(0, dtype=np.float32), 8000))
     assert v0.shape == (3,) and np.all(np.isfinite(v0))
     assert enc.encode_many(sounds[:4]).shape == (4, 3)
+    for options in ({"clustering": "kmedoids"}, {"similarity": "exp"}):
+        other = SpeechEncoder(k=3, **options).fit(sounds, np.random.default_rng(0))
+        v = other.encode(sounds[0])
+        assert v.shape == (3,) and np.all((v > 0) & (v <= 1))
     with pytest.raises(RuntimeError, match="not fitted"):
         SpeechEncoder().encode(sounds[0])
+
+
+def test_spectral_clusters_find_obvious_clusters_for_every_seed():
+    d, truth = _three_cluster_matrix(np.random.default_rng(0))
+    results = []
+    for seed in range(5):
+        medoids, labels = spectral_clusters(d, 3, rng=np.random.default_rng(seed))
+        assert medoids.shape == (3,) and np.all(np.diff(medoids) > 0)
+        assert all(labels[m] == c for c, m in enumerate(medoids))
+        for c in range(3):
+            assert len(set(truth[labels == c])) == 1
+        results.append(tuple(medoids))
+    assert len(set(results)) == 1
+    with pytest.raises(ValueError, match="square"):
+        spectral_clusters(np.zeros((3, 4)), 2, rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="k must be"):
+        spectral_clusters(np.zeros((2, 2)), 3, rng=np.random.default_rng(0))
+
+
+def test_spectral_clusters_follow_chains_where_kmedoids_cuts_across():
+    # Two long parallel chains ("words"), each spread along x ("speakers"):
+    # the cheapest k-medoids cut is across the chains (by x); the kNN graph
+    # keeps each chain whole.
+    x = np.linspace(0.0, 12.0, 25)
+    pts = np.concatenate([np.c_[x, np.zeros_like(x)], np.c_[x, np.full_like(x, 2.0)]])
+    truth = np.repeat([0, 1], 25)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    _, labels = spectral_clusters(d, 2, rng=np.random.default_rng(0), n_neighbors=4)
+    assert all(len(set(labels[truth == t])) == 1 for t in (0, 1))
+    _, km = kmedoids(d, 2, rng=np.random.default_rng(0))[:2]
+    assert not all(len(set(km[truth == t])) == 1 for t in (0, 1))
+
+
+def test_softmax_similarity():
+    v = softmax_similarity(np.array([1.0, 2.0, 3.0]), 0.5)
+    assert v.shape == (3,) and np.all((v > 0) & (v <= 1)) and v.sum() == pytest.approx(1.0)
+    assert v[0] > v[1] > v[2]
+    assert np.allclose(softmax_similarity(np.array([1.0, 2.0, 3.0]) + 7.0, 0.5), v)
+    far = softmax_similarity(np.array([0.0, 1e6]), 1.0)
+    assert far[1] > 0 and far[0] == pytest.approx(1.0)
+    m = softmax_similarity(np.ones((4, 3)), 1.0)
+    assert m.shape == (4, 3) and np.allclose(m, 1 / 3)
+
+
+def test_encoder_options_validated():
+    with pytest.raises(ValueError, match="clustering"):
+        SpeechEncoder(clustering="dbscan")
+    with pytest.raises(ValueError, match="similarity"):
+        SpeechEncoder(similarity="cosine")
+    with pytest.raises(ValueError, match="temperature"):
+        SpeechEncoder(temperature=0.0)

@@ -1,5 +1,6 @@
 """Speech sources and the experiment pipeline (synthesizer and FSDD)."""
 
+import functools
 import json
 from pathlib import Path
 
@@ -24,14 +25,35 @@ def _cluster_words(exp):
     return words
 
 
-def _identification(exp, words, n_each, rng):
+def _identification(exp, words, n_each, rng, with_separability=False):
+    """Share of utterances whose nearest prototype is labelled with their word.
+
+    With ``with_separability``, also the mean over the words of d' on the
+    word's own prototype dimension: (mean over the word's utterances - mean
+    over the other words' utterances) / pooled standard deviation.
+    """
     proto_words = _cluster_words(exp)
     hits = 0
+    vectors = {}
     for w in words:
+        vectors[w] = []
         for _ in range(n_each):
             _, v = exp.hear(w, rng)
             hits += proto_words[int(np.argmax(v))] == w
-    return hits / (n_each * len(words))
+            vectors[w].append(v)
+    rate = hits / (n_each * len(words))
+    if not with_separability:
+        return rate
+    dprimes = []
+    for w in words:
+        if w not in proto_words:
+            dprimes.append(0.0)
+            continue
+        j = proto_words.index(w)
+        same = np.array(vectors[w])[:, j]
+        other = np.concatenate([np.array(vectors[o])[:, j] for o in words if o != w])
+        dprimes.append((same.mean() - other.mean()) / np.sqrt((same.var() + other.var()) / 2 + 1e-12))
+    return rate, float(np.mean(dprimes))
 
 
 def test_synth_utterances_differ_and_are_described():
@@ -83,7 +105,9 @@ def test_environment_composition():
     assert len(others) == 6 and len(set(others)) == 6
 
 
+@functools.lru_cache(maxsize=None)
 def _synth_rates():
+    """(identification rate, d') per seed, computed once for the tests below."""
     rates = []
     for seed in range(3):
         rng = np.random.default_rng(seed)
@@ -93,18 +117,25 @@ def _synth_rates():
         assert exp.demo_speech.shape == (5, 3) and np.all(np.isfinite(exp.demo_speech))
         assert exp.demo_sounds[1].word not in SYNTH_WORDS
         assert sorted(_cluster_words(exp)) == sorted(SYNTH_WORDS)
-        rates.append(_identification(exp, SYNTH_WORDS, 20, rng))
+        rates.append(_identification(exp, SYNTH_WORDS, 20, rng, with_separability=True))
         json.dumps(exp.description())
-    return rates
+    return tuple(rates)
 
 
 def test_synth_experiment_identifies_words():
-    rates = _synth_rates()
-    assert np.mean(rates) >= 0.75, rates  # measured 0.99 over these 3 seeds
+    rates = [r for r, _ in _synth_rates()]
+    assert np.mean(rates) >= 0.75, rates  # measured 1.0 over these 3 seeds
 
 
 def test_synth_experiment_reaches_target():
-    assert np.mean(_synth_rates()) >= 0.95
+    assert np.mean([r for r, _ in _synth_rates()]) >= 0.95
+
+
+def test_synth_speech_vectors_separate_words():
+    # d' of each trigger word on its own prototype dimension against the other
+    # trigger words; the flat exp(-d / median) measured ~3, softmax ~6.
+    dprimes = [d for _, d in _synth_rates()]
+    assert np.mean(dprimes) >= 4.0, dprimes
 
 
 def test_make_source_errors(tmp_path):
@@ -163,8 +194,9 @@ def test_fsdd_parsing_and_no_reuse():
 
 
 @needs_fsdd
-@pytest.mark.xfail(strict=False, reason="measured 0.80 (0.65-0.97 per seed) on held-out "
-                   "FSDD speakers, below the 0.95 target: k-medoids splits by speaker, see docs/speech.md")
+@pytest.mark.xfail(strict=False, reason="measured 0.85 (0.59-0.94 per seed, 8 seeds) on held-out "
+                   "FSDD speakers with spectral clustering, below the 0.95 target: the clusters still "
+                   "split partly by speaker (seed 0), see docs/speech.md")
 def test_fsdd_held_out_speakers_identify_words():
     rates = []
     for seed in range(3):

@@ -28,14 +28,16 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 from .mfcc import mfcc_trajectory  # noqa: E402
 from .dtw import dtw_distance, pairwise_dtw, dtw_to_many  # noqa: E402
-from .prototypes import SpeechEncoder, kmedoids, similarity  # noqa: E402
+from .prototypes import (SpeechEncoder, kmedoids, similarity, softmax_similarity,  # noqa: E402
+                         spectral_clusters)
 from .sound import Sound, make_silence  # noqa: E402
 from .sources import SpeechSource, SynthesizerSource, WavDirectorySource, ORDINARY_WORDS  # noqa: E402
 from .pipeline import SpeechExperiment, hear_experiment, make_source  # noqa: E402
 
 __all__ = [
     "mfcc_trajectory", "dtw_distance", "pairwise_dtw", "dtw_to_many",
-    "SpeechEncoder", "kmedoids", "similarity", "Sound", "make_silence",
+    "SpeechEncoder", "kmedoids", "spectral_clusters", "similarity", "softmax_similarity",
+    "Sound", "make_silence",
     "SpeechSource", "SynthesizerSource", "WavDirectorySource", "ORDINARY_WORDS",
     "SpeechExperiment", "hear_experiment", "make_source",
 ]

@@ -98,7 +98,10 @@ class SpeechExperiment:
             "source": self.source.description(),
             "k": self.encoder.k,
             "prototype": self.encoder.prototype,
-            "similarity": "exp(-dtw / scale)",
+            "similarity": ("softmax(-dtw / (temperature * scale))" if self.encoder.similarity == "softmax"
+                           else "exp(-dtw / scale)"),
+            "temperature": self.encoder.temperature,
+            "clustering": self.encoder.clustering,
             "features": {"n_mfcc": self.encoder.n_mfcc, "n_mels": self.encoder.n_mels,
                          "normalise": self.encoder.normalise},
             "scale": self.encoder.scale_,

@@ -13,17 +13,24 @@ utterances of theo+yweweler), the barycentre identified the word of 0.93 of
 the utterances against 0.84 for the medoid: one speaker's single recording
 is a poor template for another speaker, an average over the cluster is not.
 
-The static speech vector of a sound is its similarity to each prototype,
+The static speech vector of a sound is its similarity to each prototype.
+By default (``similarity="softmax"``)
 
-    s_j = exp(-d_j / scale),
+    s_j = exp(-d_j / T) / sum_l exp(-d_l / T),   T = 0.1 * scale,
 
 with d_j the DTW distance to prototype j and ``scale`` the median DTW
-distance between two environment sounds. Why this similarity: it is 1 for a
-sound identical to a prototype and decreases monotonically towards 0; it is
-bounded, so a very far sound (e.g. silence against a word) cannot dominate a
-Gaussian relevance score; and dividing by the environment's own median
-distance makes it unit-free, independent of the MFCC scale and of the source
-(synthesized or recorded), with "typical distance" mapped to exp(-1) = 0.37.
+distance between two environment sounds. Why: it is still a similarity to
+each prototype, monotone in d_j and bounded in (0, 1] (a very far sound such
+as silence cannot dominate a Gaussian relevance score), unit-free through
+``scale``; being relative to the other prototypes it removes what makes an
+utterance far from *every* prototype (speaker, loudness, rate), which is
+most of the within-word spread of the plain ``exp(-d_j / scale)``
+(``similarity="exp"``: flat, "typical distance" maps to exp(-1) = 0.37 and
+the matching dimension of a trigger word differs little from the others).
+Measured (docs/speech.md): d' of a trigger word's own dimension against the
+other trigger words 1.4 -> 3.0 (FSDD) and 3.3 -> 6.0 (synthesizer); words
+that are not trigger words spread over the simplex (their spread exceeds a
+trigger word's), so a task with random speech sees no consistent speech.
 """
 
 from dataclasses import dataclass
@@ -115,6 +122,100 @@ def kmedoids(distances, k=3, *, rng, n_restarts=10, max_iter=100):
     return medoids[order], relabel[labels], cost
 
 
+def _kmeans_rows(u, k, rng, n_restarts, max_iter=100):
+    """Plain k-means on the rows of ``u`` (spectral embedding); lowest inertia wins."""
+    best = None
+    n = u.shape[0]
+    for _ in range(max(1, n_restarts)):
+        centres = u[rng.choice(n, k, replace=False)]
+        labels = np.full(n, -1)
+        for _ in range(max_iter):
+            new = np.argmin(((u[:, None, :] - centres[None]) ** 2).sum(-1), axis=1)
+            for c in range(k):  # an emptied cluster takes the row farthest from its centre
+                if not np.any(new == c):
+                    far = np.argmax(((u - centres[new]) ** 2).sum(-1))
+                    new[far] = c
+            if np.array_equal(new, labels):
+                break
+            labels = new
+            centres = np.array([u[labels == c].mean(axis=0) for c in range(k)])
+        inertia = float(((u - centres[labels]) ** 2).sum())
+        if best is None or inertia < best[0] - 1e-12:
+            best = (inertia, labels)
+    return best[1]
+
+
+def spectral_clusters(distances, k=3, *, rng, n_neighbors=10, n_restarts=10):
+    """Spectral clustering of a distance matrix on its k-nearest-neighbour graph.
+
+    Affinity ``exp(-d_ij^2 / (sigma_i sigma_j))`` with ``sigma_i`` the distance
+    of item i to its ``n_neighbors``-th nearest neighbour (local scaling,
+    Zelnik-Manor and Perona 2004), kept only between items that are among
+    each other's ``n_neighbors`` nearest (symmetrised); the rows of the top k
+    eigenvectors of the normalised affinity, scaled to unit length, are
+    clustered by k-means (Ng, Jordan and Weiss 2002); each cluster's medoid
+    is its item with the least total distance to the cluster.
+
+    Why, rather than k-medoids' lowest total cost: a partition by "who
+    speaks" can cost less than one by word (one speaker's words are close to
+    each other, far from the other speaker's), whereas the same word of two
+    speakers is linked through chains of near neighbours. Measured on FSDD
+    held-out speakers (8 seeds) 0.85 against 0.78, synthesizer 0.996 against
+    0.95 (docs/speech.md).
+
+    Parameters
+    ----------
+    distances : array, shape (n, n)
+        Symmetric, non-negative, zero diagonal.
+    k : int, default 3
+    rng : numpy.random.Generator
+        For the k-means initialisations.
+    n_neighbors : int, default 10
+        Neighbourhood size (clipped to n - 1).
+    n_restarts : int, default 10
+        k-means restarts on the embedding (lowest inertia wins).
+
+    Returns
+    -------
+    medoids : array, shape (k,), int
+        Indices of the medoids, sorted ascending.
+    labels : array, shape (n,), int
+        Cluster of each item, index into ``medoids``.
+    """
+    d = np.asarray(distances, dtype=np.float64)
+    if d.ndim != 2 or d.shape[0] != d.shape[1]:
+        raise ValueError(f"distances must be a square (n, n) matrix, got shape {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise ValueError("distances contain NaN or infinite values")
+    n = d.shape[0]
+    if not 1 <= k <= n:
+        raise ValueError(f"k must be between 1 and the number of items ({n}), got {k}")
+    if k == 1 or n <= k:
+        labels = np.zeros(n, dtype=int) if k == 1 else np.arange(n)
+    else:
+        nn = int(min(max(1, n_neighbors), n - 1))
+        order = np.argsort(d, axis=1, kind="stable")
+        sigma = np.maximum(d[np.arange(n), order[:, nn]], 1e-12)
+        near = np.zeros((n, n), dtype=bool)
+        near[np.repeat(np.arange(n), nn), order[:, 1:nn + 1].ravel()] = True
+        affinity = np.exp(-d ** 2 / np.outer(sigma, sigma)) * (near | near.T)
+        np.fill_diagonal(affinity, 0.0)
+        degree = np.maximum(affinity.sum(axis=1), 1e-300)
+        lap = affinity / np.sqrt(np.outer(degree, degree))
+        _, vectors = np.linalg.eigh(lap)
+        u = vectors[:, -k:]
+        u = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+        labels = _kmeans_rows(u, k, rng, n_restarts)
+    medoids = np.empty(k, dtype=int)
+    for c in range(k):
+        members = np.flatnonzero(labels == c)
+        medoids[c] = members[np.argmin(d[np.ix_(members, members)].sum(axis=1))]
+    order = np.argsort(medoids)
+    relabel = np.empty(k, dtype=int)
+    relabel[order] = np.arange(k)
+    return medoids[order], relabel[labels]
+
+
 def similarity(distances, scale):
     """Similarity exp(-d / scale).
 
@@ -128,6 +229,32 @@ def similarity(distances, scale):
     similarity : array, shape (...), values in (0, 1]
     """
     return np.exp(-np.asarray(distances, dtype=np.float64) / scale)
+
+
+SOFTMAX_FLOOR = 1e-6
+"""Smallest softmax similarity (keeps every component > 0, e.g. for silence)."""
+
+
+def softmax_similarity(distances, temperature):
+    """Similarity to each prototype relative to the others.
+
+    ``s_j = exp(-d_j / T) / sum_l exp(-d_l / T)``, floored at
+    :data:`SOFTMAX_FLOOR`.
+
+    Parameters
+    ----------
+    distances : array, shape (..., k)
+        DTW distances to the k prototypes (last axis).
+    temperature : float, > 0
+
+    Returns
+    -------
+    similarity : array, shape (..., k), values in (0, 1], summing to ~1
+    """
+    z = -np.asarray(distances, dtype=np.float64) / temperature
+    z = z - z.max(axis=-1, keepdims=True)
+    e = np.exp(z)
+    return np.maximum(e / e.sum(axis=-1, keepdims=True), SOFTMAX_FLOOR)
 
 
 @dataclass
@@ -154,6 +281,16 @@ class SpeechEncoder:
         medoid) or the medoid sound itself.
     n_dba_iter : int, default 3
         DTW barycentre iterations.
+    clustering : {"spectral", "kmedoids"}, default "spectral"
+        How the environment is partitioned: :func:`spectral_clusters` on the
+        k-nearest-neighbour graph of the DTW distances, or :func:`kmedoids`.
+    n_neighbors : int, default 10
+        Neighbourhood of the spectral clustering.
+    similarity : {"softmax", "exp"}, default "softmax"
+        :func:`softmax_similarity` with temperature ``temperature * scale_``,
+        or :func:`similarity` ``exp(-d / scale_)``.
+    temperature : float, default 0.1
+        Softmax temperature as a fraction of ``scale_``.
 
     Attributes (after ``fit``)
     --------------------------
@@ -178,8 +315,18 @@ class SpeechEncoder:
     n_restarts: int = 10
     prototype: str = "barycenter"
     n_dba_iter: int = 3
+    clustering: str = "spectral"
+    n_neighbors: int = 10
+    similarity: str = "softmax"
+    temperature: float = 0.1
 
     def __post_init__(self):
+        if self.clustering not in ("spectral", "kmedoids"):
+            raise ValueError(f"clustering must be 'spectral' or 'kmedoids', got {self.clustering!r}")
+        if self.similarity not in ("softmax", "exp"):
+            raise ValueError(f"similarity must be 'softmax' or 'exp', got {self.similarity!r}")
+        if not float(self.temperature) > 0:
+            raise ValueError(f"temperature must be > 0, got {self.temperature}")
         if self.normalise not in ("environment", "utterance"):
             raise ValueError(f"normalise must be 'environment' or 'utterance', got {self.normalise!r}")
         if self.prototype not in ("barycenter", "medoid"):
@@ -234,7 +381,11 @@ class SpeechEncoder:
             trajectories = [np.ascontiguousarray((t - self.frame_mean_) / self.frame_std_)
                             for t in trajectories]
         d = pairwise_dtw(trajectories)
-        medoids, labels, _ = kmedoids(d, self.k, rng=rng, n_restarts=self.n_restarts)
+        if self.clustering == "spectral":
+            medoids, labels = spectral_clusters(d, self.k, rng=rng, n_neighbors=self.n_neighbors,
+                                                n_restarts=self.n_restarts)
+        else:
+            medoids, labels, _ = kmedoids(d, self.k, rng=rng, n_restarts=self.n_restarts)
         off = d[np.triu_indices(len(sounds), 1)]
         scale = float(np.median(off)) if off.size else 0.0
         self.scale_ = scale if scale > 0 else 1.0
@@ -270,9 +421,13 @@ class SpeechEncoder:
         Returns
         -------
         vector : array, shape (k,)
-            ``exp(-d_j / scale_)`` for each prototype j, in (0, 1].
+            Similarity to each prototype j, in (0, 1]: softmax of
+            ``-d_j / (temperature * scale_)`` (default) or ``exp(-d_j / scale_)``.
         """
-        return similarity(self.distances(sound), self.scale_)
+        d = self.distances(sound)
+        if self.similarity == "softmax":
+            return softmax_similarity(d, self.temperature * self.scale_)
+        return similarity(d, self.scale_)
 
     def encode_many(self, sounds):
         """Static speech vectors, shape (n_sounds, k)."""
