@@ -185,6 +185,15 @@ def cmd_scenario_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    results = run_bench(repeat=args.repeat)
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imitlang", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -195,6 +204,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--jobs", type=int, default=0, help="worker processes (default: one per core)")
     ev.add_argument("--json", default=None, help="write the results here")
     ev.set_defaults(func=cmd_evaluate)
+
+    bench = sub.add_parser("bench", help="time speech encoding, an ILO-GMR tick and the grouping")
+    bench.add_argument("--repeat", type=int, default=100)
+    bench.add_argument("--json", default=None, help="write the numbers here")
+    bench.set_defaults(func=cmd_bench)
 
     sc = sub.add_parser("scenario", help="built-in scenarios")
     sc_sub = sc.add_subparsers(dest="scenario_command", required=True)
