@@ -131,10 +131,16 @@ def _kmeans_rows(u, k, rng, n_restarts, max_iter=100):
         labels = np.full(n, -1)
         for _ in range(max_iter):
             new = np.argmin(((u[:, None, :] - centres[None]) ** 2).sum(-1), axis=1)
-            for c in range(k):  # an emptied cluster takes the row farthest from its centre
-                if not np.any(new == c):
-                    far = np.argmax(((u - centres[new]) ** 2).sum(-1))
-                    new[far] = c
+            counts = np.bincount(new, minlength=k)
+            for c in np.flatnonzero(counts == 0):
+                # An emptied cluster takes the row farthest from its centre,
+                # among rows whose cluster keeps another member.
+                far_off = ((u - centres[new]) ** 2).sum(-1)
+                far_off[counts[new] <= 1] = -1.0
+                far = int(np.argmax(far_off))
+                counts[new[far]] -= 1
+                new[far] = c
+                counts[c] = 1
             if np.array_equal(new, labels):
                 break
             labels = new
