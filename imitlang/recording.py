@@ -143,8 +143,9 @@ class Recorder:
         for framing in framings:
             strips = [framing.hand_positions(d.hand, d.object_position)[:, :2] for d in demos]
             self.rec.log(f"{entity}/framing_{framing.name}/demos",
-                         rr.LineStrips2D(strips, labels=[d.id for d in demos], colors=palette(np.zeros(len(demos)))),
-                         static=True)
+                         rr.LineStrips2D(strips, labels=[d.id for d in demos]), static=True)
+            # No static colours: static components hide temporal ones, and the
+            # colours change at every grouping step (grouping_state).
         self.rec.log("grouping/tension", rr.SeriesLines(names=[f"candidate {t}" for t in range(len(demos))]),
                      static=True)
         self.rec.log("grouping/mass", rr.SeriesLines(names=[f"candidate {t}" for t in range(len(demos))]),

@@ -92,3 +92,30 @@ def test_merged_parts_keep_one_recording_and_the_blueprint(tmp_path):
     assert rows["/grouping/result"] == 1 and rows["/reproduction/hand"] == 1
     printed = subprocess.run([RERUN, "rrd", "print", str(out)], env=env, capture_output=True, text=True, timeout=60)
     assert "Blueprint" in printed.stdout + printed.stderr
+
+
+def test_group_colours_change_with_the_grouping_step(tmp_path):
+    # Static components hide temporal ones in the viewer: the colours of the
+    # demonstrations must be temporal only, one set per grouping step.
+    from rerun.chunk import RrdReader
+
+    demos = _demos()
+    path = tmp_path / "learner.rrd"
+    rec = Recorder("run-y", path)
+    rec.demonstrations(demos, FRAMINGS[:2])
+    for step, labels in enumerate([[0, 0, 1, 1], [0, 1, 2, 3]]):
+        m = np.eye(4)[labels]
+        rec.grouping_state(GroupingState(step, m, np.zeros(4), m.sum(0), np.ones((4, 2))))
+    rec.close()
+    static_colours, temporal = False, []
+    for chunk in RrdReader(str(path)).stream():
+        if chunk.entity_path != "/grouping/framing_absolute/demos":
+            continue
+        batch = chunk.to_record_batch()
+        colours = [n for n in batch.schema.names if n.endswith(":colors")]
+        if "grouping_step" in batch.schema.names:
+            temporal += batch.column(batch.schema.names.index(colours[0])).to_pylist()
+        elif colours:
+            static_colours = True
+    assert not static_colours
+    assert len(temporal) == 2 and temporal[0] != temporal[1]
