@@ -206,3 +206,26 @@ def test_fsdd_held_out_speakers_identify_words():
         assert all(s.speaker in ("theo", "yweweler") for s in exp.demo_sounds)
         rates.append(_identification(exp, ["1", "5", "9"], 25, rng))
     assert np.mean(rates) >= 0.95, rates
+
+
+def test_synthesis_is_the_same_in_another_process_whatever_it_did_before():
+    # espeak-ng's noise comes from random generators a process shares with
+    # other libraries; a seeded experiment must give the same waves in the
+    # demonstrator process as in evaluate.
+    import hashlib
+    import subprocess
+    import sys
+
+    code = (
+        "import ctypes, hashlib, sys\n"
+        "from imitlang.speech.espeak import synthesize\n"
+        "libc = ctypes.CDLL(None)\n"
+        "[libc.rand() for _ in range(int(sys.argv[1]))]\n"
+        "print(hashlib.md5(synthesize('triangle', 'en+f3', 145, 56, 53)[0].tobytes()).hexdigest())\n"
+    )
+    runs = {subprocess.run([sys.executable, "-c", code, str(n)], capture_output=True, text=True, check=True)
+            .stdout.strip() for n in (0, 7)}
+    from imitlang.speech.espeak import synthesize
+
+    here = hashlib.md5(synthesize("triangle", "en+f3", 145, 56, 53)[0].tobytes()).hexdigest()
+    assert runs == {here}

@@ -46,6 +46,7 @@ _lock = threading.Lock()
 _state = {}
 
 DETERMINISTIC = hasattr(os, "fork")
+_LIBC = ctypes.CDLL(None) if DETERMINISTIC else None
 """True where every synthesis runs in a forked child (bit-reproducible output)."""
 
 _UNKNOWN_VOICE = 1
@@ -164,6 +165,13 @@ def _synth_forked(lib, *args):
         code = 0
         try:
             os.close(r)
+            # espeak-ng draws breath and noise from random generators (its own
+            # and libc's rand()) whose state the child inherits from whatever
+            # this process did before: reseed both so that the same settings
+            # give the same wave in every process.
+            _LIBC.srand(1)
+            if hasattr(lib, "espeak_ng_SetRandSeed"):
+                lib.espeak_ng_SetRandSeed(1)
             status, err, samples = _synth_here(lib, *args)
             view = memoryview(_HEADER.pack(status, err) + samples.tobytes())
             while view:
