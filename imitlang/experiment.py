@@ -46,13 +46,32 @@ EPISODE_LAPS = 2.0
 
 
 class Hearing(Protocol):
-    """Where speech vectors come from: audio (the default) or the oracle ablation."""
+    """Where speech vectors come from: audio (the default) or the oracle ablation.
 
-    def hear(self, word: str | None, rng: np.random.Generator) -> np.ndarray: ...
+    ``hear_demonstrations`` comes first: with audio it samples the
+    environment and learns the speech prototypes (``encoder_rng`` draws the
+    clustering's starts). ``hear`` gives a new utterance and its vector.
+    ``environment_sounds``, ``demonstration_sounds`` and ``encoder_settings``
+    let a learner in another process hear the waveforms itself; the oracle has
+    none (empty, None, None).
+    """
 
-    def hear_demonstrations(self, words: list[str | None], rng: np.random.Generator) -> np.ndarray: ...
+    def hear(self, word: str | None, rng: np.random.Generator) -> tuple[object | None, np.ndarray]: ...
+
+    def hear_demonstrations(
+        self, words: list[str | None], rng: np.random.Generator, encoder_rng: np.random.Generator | None = None
+    ) -> np.ndarray: ...
 
     def description(self) -> dict: ...
+
+    @property
+    def environment_sounds(self) -> list: ...
+
+    @property
+    def demonstration_sounds(self) -> list | None: ...
+
+    @property
+    def encoder_settings(self) -> dict | None: ...
 
 
 @dataclass(frozen=True)
@@ -64,10 +83,11 @@ class SeedStreams:
     speech: np.random.Generator
     learner: np.random.Generator
     scenes: np.random.Generator
+    prototypes: np.random.Generator
 
     @classmethod
     def from_seed(cls, seed: int) -> "SeedStreams":
-        return cls(*(np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)))
+        return cls(*(np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(5)))
 
 
 @dataclass(frozen=True)
@@ -75,6 +95,7 @@ class Scene:
     """A reproduction scene: where the hand and the object are, what is said.
 
     ``task`` is the task the scene is set for; the learner never sees it.
+    ``sound`` is the utterance (None for the oracle), ``speech`` its vector.
     """
 
     episode: int
@@ -82,6 +103,7 @@ class Scene:
     hand_start: np.ndarray
     object_position: np.ndarray
     speech: np.ndarray
+    sound: object | None = None
 
     @property
     def context(self) -> np.ndarray:
@@ -99,7 +121,7 @@ def make_demonstrations(
 ) -> tuple[list[Demonstration], list[TaskSpec]]:
     """The demonstrations of one seed and, apart, their true tasks."""
     plan = demonstration_plan(scenario, streams.demonstrations)
-    speech = hearing.hear_demonstrations([t.trigger_word for t in plan], streams.speech)
+    speech = hearing.hear_demonstrations([t.trigger_word for t in plan], streams.speech, streams.prototypes)
     demos = []
     for i, task in enumerate(plan):
         obj = object_for_task(task, streams.demonstrations)
@@ -116,8 +138,8 @@ def make_scenes(scenario: Scenario, hearing: Hearing, streams: SeedStreams) -> l
         for _ in range(scenario.reproduction_scenes_per_task):
             start = sample_region(scenario.hand_start, streams.scenes)
             obj = object_for_task(task, streams.scenes)
-            speech = hearing.hear(task.trigger_word, streams.speech)
-            scenes.append(Scene(len(scenes), task, start, obj, speech))
+            sound, speech = hearing.hear(task.trigger_word, streams.speech)
+            scenes.append(Scene(len(scenes), task, start, obj, speech, sound))
     return scenes
 
 

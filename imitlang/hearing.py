@@ -39,7 +39,9 @@ class AudioHearing:
         self.k = k
         self.experiment = None
 
-    def hear_demonstrations(self, words: list[str | None], rng: np.random.Generator) -> np.ndarray:
+    def hear_demonstrations(
+        self, words: list[str | None], rng: np.random.Generator, encoder_rng: np.random.Generator | None = None
+    ) -> np.ndarray:
         """Sample the environment, learn the prototypes, hear each demonstration.
 
         Returns
@@ -50,15 +52,37 @@ class AudioHearing:
 
         self.experiment = hear_experiment(
             self.source, words, n_environment=self.n_environment, k=self.k, rng=rng,
-            trigger_words=self.trigger_words,
+            trigger_words=self.trigger_words, encoder_rng=encoder_rng,
         )
         return self.experiment.demo_speech
 
-    def hear(self, word: str | None, rng: np.random.Generator) -> np.ndarray:
-        """Speech vector of a new utterance of ``word`` (None: another word), shape (k,)."""
+    def _experiment(self):
         if self.experiment is None:
             raise RuntimeError("hear_demonstrations must come first: it learns the speech prototypes")
-        return self.experiment.hear(word, rng)[1]
+        return self.experiment
+
+    def hear(self, word: str | None, rng: np.random.Generator):
+        """A new utterance of ``word`` (None: another word) and its speech vector, shape (k,)."""
+        return self._experiment().hear(word, rng)
+
+    @property
+    def environment_sounds(self) -> list:
+        """The sampled environment sounds the prototypes were learned from."""
+        return list(self._experiment().environment)
+
+    @property
+    def demonstration_sounds(self) -> list:
+        """The utterance heard during each demonstration."""
+        return list(self._experiment().demo_sounds)
+
+    @property
+    def encoder_settings(self) -> dict:
+        """Everything a :class:`~imitlang.speech.prototypes.SpeechEncoder` needs to learn the
+        same prototypes from the same environment sounds."""
+        from dataclasses import fields
+
+        encoder = self._experiment().encoder
+        return {f.name: getattr(encoder, f.name) for f in fields(encoder)}
 
     def description(self) -> dict:
         if self.experiment is not None:

@@ -32,8 +32,11 @@ class OracleHearing:
     def n_speech(self) -> int:
         return max(len(self.trigger_words), 1)
 
-    def hear(self, word: str | None, rng: np.random.Generator) -> np.ndarray:
-        """Speech vector of an utterance of ``word`` (None: some other word), shape (k,)."""
+    def hear(self, word: str | None, rng: np.random.Generator) -> tuple[None, np.ndarray]:
+        """No sound, and the speech vector of ``word`` (None: some other word), shape (k,)."""
+        return None, self._vector(word, rng)
+
+    def _vector(self, word: str | None, rng: np.random.Generator) -> np.ndarray:
         if word is None:
             return rng.uniform(0.1, 0.6, self.n_speech)
         v = np.full(self.n_speech, 0.2)
@@ -43,9 +46,14 @@ class OracleHearing:
             v[self.trigger_words.index(word)] = 0.9
         return v + rng.normal(0.0, self.noise, self.n_speech)
 
-    def hear_demonstrations(self, words: list[str | None], rng: np.random.Generator) -> np.ndarray:
+    def hear_demonstrations(self, words: list[str | None], rng: np.random.Generator, encoder_rng=None) -> np.ndarray:
         """Speech vectors for the demonstrations, shape (n_demos, k)."""
-        return np.array([self.hear(w, rng) for w in words])
+        return np.array([self._vector(w, rng) for w in words])
+
+    #: The oracle hears no waveform: nothing to send a learner but vectors.
+    environment_sounds: list = []
+    demonstration_sounds = None
+    encoder_settings = None
 
     def description(self) -> dict:
         return {"kind": "oracle", "ablation": True, "noise": self.noise,

@@ -18,11 +18,11 @@ import re
 from typing import Annotated, Literal, TypeVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 __all__ = [
     "PROTOCOL_VERSION", "ROLES", "Keys", "ProtocolError", "decode", "encode", "json_schemas",
-    "Message", "ProcessInfo", "Ack", "ExperimentSetup", "SoundMessage", "DemonstrationMessage",
+    "Message", "ProcessInfo", "Ack", "ExperimentSetup", "SoundMessage", "Utterance", "DemonstrationMessage",
     "LearnRequest", "LearnedTaskMessage", "LearnResult", "SceneMessage", "SelectionMessage",
     "StopRule", "EpisodeSetup", "RobotState", "RobotCommand", "EpisodeOutcome", "EpisodeScore",
     "ErrorMessage", "StatusMessage", "Control",
@@ -69,6 +69,10 @@ class ExperimentSetup(Message):
     variant: str
     n_demonstrations: int = Field(ge=1)
     hearing: dict = Field(default_factory=dict, description="the Hearing's description()")
+    encoder: dict | None = Field(
+        default=None,
+        description="SpeechEncoder settings: the learner learns the speech prototypes from the environment "
+                    "sounds and hears every utterance itself; null when vectors are sent (the oracle ablation)")
 
 
 class SoundMessage(Message):
@@ -80,25 +84,50 @@ class SoundMessage(Message):
     samples: list[Finite] = Field(description="mono waveform, shape (n_samples,)")
 
 
-class DemonstrationMessage(Message):
-    """An unlabeled demonstration: hand path, object, speech vector."""
+class Utterance(Message):
+    """What was said, as a waveform (paper II-A: the learner hears sounds, not labels)."""
+
+    sample_rate: int = Field(gt=0)
+    samples: list[Finite] = Field(description="mono waveform, shape (n_samples,)")
+
+    @classmethod
+    def from_sound(cls, sound) -> "Utterance":
+        return cls(sample_rate=int(sound.sample_rate), samples=np.asarray(sound.wave, float).tolist())
+
+
+class _Heard(Message):
+    """A message carrying what the learner heard: a waveform, or (oracle) a vector."""
+
+    speech: list[Finite] | None = Field(default=None, min_length=1,
+                                        description="static speech vector, shape (k,), for the oracle ablation")
+    utterance: Utterance | None = Field(default=None, description="the sound heard; the learner encodes it")
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if (self.speech is None) == (self.utterance is None):
+            raise ValueError("give exactly one of 'speech' (a vector) and 'utterance' (a waveform)")
+        return self
+
+
+class DemonstrationMessage(_Heard):
+    """An unlabeled demonstration: hand path, object, and the sound heard during it."""
 
     id: str
     index: int = Field(ge=0)
     hand: list[Vec2] = Field(min_length=3, description="absolute hand positions, shape (n_samples, 2)")
     object_position: Vec2
-    speech: list[Finite] = Field(min_length=1, description="static speech vector, shape (k,)")
 
     @classmethod
-    def from_arrays(cls, id: str, index: int, hand, object_position, speech) -> "DemonstrationMessage":
-        """Build from arrays of shapes (n, 2), (2,), (k,)."""
+    def from_arrays(cls, id: str, index: int, hand, object_position, speech=None,
+                    utterance: Utterance | None = None) -> "DemonstrationMessage":
+        """Build from arrays of shapes (n, 2), (2,) and a speech vector (k,) or an utterance."""
         return cls(id=id, index=index, hand=np.asarray(hand, float).tolist(),
                    object_position=np.asarray(object_position, float).tolist(),
-                   speech=np.asarray(speech, float).tolist())
+                   speech=None if speech is None else np.asarray(speech, float).tolist(), utterance=utterance)
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``hand`` (n, 2), ``object_position`` (2,), ``speech`` (k,)."""
-        return np.array(self.hand, float), np.array(self.object_position, float), np.array(self.speech, float)
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``hand`` (n, 2), ``object_position`` (2,)."""
+        return np.array(self.hand, float), np.array(self.object_position, float)
 
 
 class LearnRequest(Message):
@@ -129,7 +158,7 @@ class LearnResult(Message):
     steps: int
 
 
-class SceneMessage(Message):
+class SceneMessage(_Heard):
     """Demonstrator -> learner: what the learner perceives when a scene starts.
 
     The task the scene is set for is *not* in it.
@@ -138,7 +167,6 @@ class SceneMessage(Message):
     episode: int = Field(ge=0)
     hand_start: Vec2
     object_position: Vec2
-    speech: list[Finite] = Field(min_length=1)
 
 
 class SelectionMessage(Message):

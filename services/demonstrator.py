@@ -27,7 +27,7 @@ from imitlang.experiment import (EPISODE_LAPS, IdealShape, SeedStreams, make_dem
 from imitlang.metrics import adjusted_rand_index, majority_labels
 from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeScore, EpisodeSetup,
                                ExperimentSetup, LearnRequest, LearnResult, ProcessInfo, SceneMessage,
-                               SelectionMessage, SoundMessage, StatusMessage, StopRule, decode)
+                               SelectionMessage, SoundMessage, StatusMessage, StopRule, Utterance, decode)
 from imitlang.recording import Recorder
 
 from .bus import ALL_REPLIES, Service, add_role_options, log, role_parser
@@ -79,14 +79,6 @@ def await_outcome(bus: Service, episode: int, timeout: float) -> EpisodeOutcome:
     raise RunFailed(f"episode {episode} not over after {timeout} s")
 
 
-def _sounds(hearing) -> tuple[list, list]:
-    """Environment sounds and prototype sounds of an audio hearing (none for the oracle)."""
-    experiment = getattr(hearing, "experiment", None)
-    if experiment is None:
-        return [], []
-    return list(experiment.environment), list(getattr(experiment.encoder, "prototype_sounds_", []))
-
-
 def run(args, bus: Service, recorder: Recorder) -> dict:
     """The experiment for one seed over the bus; returns the results record."""
     scenario, config, hearing = experiment_setup(args)
@@ -107,21 +99,22 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
                                 "```\n" + json.dumps(speech_description, indent=1, default=str) + "\n```")
 
     bus.request(keys.learner_setup, ExperimentSetup(seed=args.seed, variant=config.name,
-                                                    n_demonstrations=len(demos), hearing=speech_description), Ack)
-    environment, prototypes = _sounds(hearing)
+                                                    n_demonstrations=len(demos), hearing=speech_description,
+                                                    encoder=hearing.encoder_settings), Ack)
+    environment = hearing.environment_sounds
     bus.state = "sending sounds"
     for i, sound in enumerate(environment):
         bus.request(keys.sound(f"env-{i:03d}"), SoundMessage(id=f"env-{i:03d}", index=i,
                                                              sample_rate=int(sound.sample_rate),
                                                              samples=np.asarray(sound.wave, float).tolist()), Ack)
     recorder.sounds([s.wave for s in environment], [f"env_{i:03d}" for i in range(len(environment))])
-    recorder.sounds([s.wave for s in prototypes], [f"prototype_{i}" for i in range(len(prototypes))],
-                    prefix="speech/prototypes")
     log(ROLE, f"sent {len(environment)} environment sounds")
 
     bus.state = "demonstrating"
+    utterances = hearing.demonstration_sounds  # None: the oracle sends vectors
     for i, d in enumerate(demos):
-        bus.request(keys.demo(d.id), DemonstrationMessage.from_arrays(d.id, i, d.positions, d.object_position, d.speech),
+        heard = ({"speech": d.speech} if utterances is None else {"utterance": Utterance.from_sound(utterances[i])})
+        bus.request(keys.demo(d.id), DemonstrationMessage.from_arrays(d.id, i, d.positions, d.object_position, **heard),
                     Ack)
     log(ROLE, f"sent {len(demos)} demonstrations")
 
@@ -139,7 +132,9 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
         selection: SelectionMessage = bus.request(
             keys.scene(scene.episode),
             SceneMessage(episode=scene.episode, hand_start=scene.hand_start.tolist(),
-                         object_position=scene.object_position.tolist(), speech=scene.speech.tolist()),
+                         object_position=scene.object_position.tolist(),
+                         **({"speech": scene.speech.tolist()} if scene.sound is None
+                            else {"utterance": Utterance.from_sound(scene.sound)})),
             SelectionMessage, timeout=30.0)
         shape = IdealShape.in_scene(scene.task, scene.object_position)
         stop = StopRule(outline=shape.outline.tolist(), center=shape.center.tolist(), scale=shape.scale,

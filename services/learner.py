@@ -6,6 +6,12 @@ Queryables (answered from the main thread, one reply each):
 :class:`SelectionMessage`) and ``status/learner``. Subscriptions:
 ``robot/state`` (answered with ``robot/command`` for the same tick) and
 ``control``. It never sees the task a scene is set for.
+
+It hears for itself (paper II-A): when the setup carries speech-encoder
+settings it learns the speech prototypes from the environment sounds it was
+sent (``sound/*``), with the seed's own prototype stream, and encodes every
+utterance of a demonstration or a scene into its speech vector. Only the
+oracle ablation sends vectors instead.
 """
 
 from __future__ import annotations
@@ -34,8 +40,9 @@ class LearnerService:
         self.recorder = recorder
         self.learner: Learner | None = None
         self.setup: ExperimentSetup | None = None
-        self.demos: dict[str, DemonstrationMessage] = {}
+        self.demos: dict[str, tuple[DemonstrationMessage, np.ndarray]] = {}
         self.sounds: dict[str, SoundMessage] = {}
+        self.encoder = None
         self.tasks: list[LearnedTaskMessage] = []
         self.episode: int | None = None
         self.policy = None
@@ -81,21 +88,52 @@ class LearnerService:
         self.setup = setup
         self.learner = Learner(config, SeedStreams.from_seed(setup.seed).learner)
         self.demos.clear()
+        self.sounds.clear()
+        self.encoder = None
         self.tasks = []
         self.bus.state = "receiving demonstrations"
         log(ROLE, f"set up: seed {setup.seed}, variant {setup.variant}, {setup.n_demonstrations} demonstrations")
         self.bus.ack(item, "setup")
+
+    def speech_encoder(self):
+        """The speech prototypes, learned on first use from the environment sounds received."""
+        if self.encoder is None:
+            from imitlang.speech.prototypes import SpeechEncoder
+            from imitlang.speech.sound import Sound
+
+            if self.setup is None or self.setup.encoder is None:
+                raise ValueError("an utterance arrived, but the setup carries no speech-encoder settings")
+            sounds = [Sound(np.asarray(m.samples, np.float32), m.sample_rate)
+                      for m in sorted(self.sounds.values(), key=lambda m: m.index)]
+            if len(sounds) < 2:
+                raise ValueError(f"{len(sounds)} environment sounds received; the speech prototypes need at least 2")
+            self.bus.state = "learning speech prototypes"
+            self.encoder = SpeechEncoder(**self.setup.encoder).fit(sounds, SeedStreams.from_seed(self.setup.seed).prototypes)
+            log(ROLE, f"learned {self.encoder.k} speech prototypes from {len(sounds)} environment sounds")
+            self.recorder.sounds([p.wave for p in self.encoder.prototype_sounds_],
+                                 [f"prototype_{i}" for i in range(self.encoder.k)], prefix="speech/prototypes")
+        return self.encoder
+
+    def heard(self, message) -> np.ndarray:
+        """The speech vector of a demonstration or scene message, shape (k,)."""
+        if message.speech is not None:
+            return np.array(message.speech, float)
+        from imitlang.speech.sound import Sound
+
+        sound = Sound(np.asarray(message.utterance.samples, np.float32), message.utterance.sample_rate)
+        return self.speech_encoder().encode(sound)
 
     def on_demo(self, item: Item) -> None:
         message = self.bus.parse(DemonstrationMessage, item)
         if message is None:
             return
         try:
-            Demonstration(*message.arrays(), id=message.id)  # validates shapes and values
+            speech = self.heard(message)
+            Demonstration(*message.arrays(), speech, id=message.id)  # validates shapes and values
         except ValueError as exc:
             self.bus.reject(item, str(exc))
             return
-        self.demos[message.id] = message
+        self.demos[message.id] = (message, speech)
         if item.query is not None:
             self.bus.ack(item, message.id)
 
@@ -110,8 +148,8 @@ class LearnerService:
         if missing:
             self.bus.reject(item, f"demonstrations not received: {missing}")
             return
-        messages = sorted((self.demos[i] for i in request.demonstration_ids), key=lambda m: m.index)
-        demos = [Demonstration(*m.arrays(), id=m.id) for m in messages]
+        received = sorted((self.demos[i] for i in request.demonstration_ids), key=lambda pair: pair[0].index)
+        demos = [Demonstration(*m.arrays(), speech, id=m.id) for m, speech in received]
         self.learner.demonstrations.clear()
         for d in demos:
             self.learner.add_demonstration(d)
@@ -149,10 +187,15 @@ class LearnerService:
         if self.learner is None or self.learner.regions is None:
             self.bus.reject(item, "scene before the learner has grouped its demonstrations")
             return
-        if len(scene.speech) != self.learner.n_speech:
-            self.bus.reject(item, f"speech vector of length {len(scene.speech)}, expected {self.learner.n_speech}")
+        try:
+            speech = self.heard(scene)
+        except ValueError as exc:
+            self.bus.reject(item, str(exc))
             return
-        context = context_vector(np.array(scene.hand_start), np.array(scene.object_position), np.array(scene.speech))
+        if len(speech) != self.learner.n_speech:
+            self.bus.reject(item, f"speech vector of length {len(speech)}, expected {self.learner.n_speech}")
+            return
+        context = context_vector(np.array(scene.hand_start), np.array(scene.object_position), speech)
         selection = self.learner.select(context)
         self.policy = self.learner.policy(selection.task)
         self.episode = scene.episode

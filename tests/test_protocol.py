@@ -32,8 +32,21 @@ def test_demonstration_round_trip_is_exact():
     hand, obj, speech = rng.normal(size=(50, 2)), rng.normal(size=2), rng.uniform(size=3)
     message = p.DemonstrationMessage.from_arrays("demo-000", 0, hand, obj, speech)
     back = p.decode(p.DemonstrationMessage, p.encode(message))
-    h, o, s = back.arrays()
-    assert np.array_equal(h, hand) and np.array_equal(o, obj) and np.array_equal(s, speech)
+    h, o = back.arrays()
+    assert np.array_equal(h, hand) and np.array_equal(o, obj) and np.array_equal(back.speech, speech)
+
+
+def test_an_utterance_round_trip_is_exact_and_one_kind_of_speech_is_given():
+    rng = np.random.default_rng(1)
+    wave = rng.uniform(-1, 1, 800).astype(np.float32)
+    utterance = p.Utterance(sample_rate=8000, samples=wave.astype(float).tolist())
+    message = p.DemonstrationMessage.from_arrays("demo-001", 1, np.zeros((4, 2)), np.zeros(2), utterance=utterance)
+    back = p.decode(p.DemonstrationMessage, p.encode(message))
+    assert np.array_equal(np.asarray(back.utterance.samples, np.float32), wave)
+    with pytest.raises(p.ProtocolError, match="exactly one of 'speech'"):
+        p.decode(p.DemonstrationMessage, p.encode(message).replace(b'"speech":null', b'"speech":[1.0]'))
+    with pytest.raises(p.ProtocolError, match="exactly one of 'speech'"):
+        p.decode(p.SceneMessage, json.dumps({"episode": 0, "hand_start": [0, 0], "object_position": [0, 0]}))
 
 
 @pytest.mark.parametrize("payload, field", [
@@ -66,7 +79,7 @@ def test_empty_payload():
 
 def test_scene_message_carries_no_task():
     fields = set(p.SceneMessage.model_fields)
-    assert fields == {"episode", "hand_start", "object_position", "speech"}
+    assert fields == {"episode", "hand_start", "object_position", "speech", "utterance"}
 
 
 def test_every_model_exports_a_json_schema():

@@ -112,7 +112,7 @@ class SpeechExperiment:
         }
 
 
-def hear_experiment(source, demo_words, *, n_environment=50, k=3, rng, trigger_words):
+def hear_experiment(source, demo_words, *, n_environment=50, k=3, rng, trigger_words, encoder_rng=None):
     """Sample the environment, learn speech prototypes, hear the demonstrations.
 
     Parameters
@@ -126,7 +126,12 @@ def hear_experiment(source, demo_words, *, n_environment=50, k=3, rng, trigger_w
     k : int, default 3
         Number of prototypes (paper: 3).
     rng : numpy.random.Generator
+        Draws the environment sample and the utterances.
     trigger_words : sequence of str
+    encoder_rng : numpy.random.Generator, optional
+        Draws the clustering's initialisations (``rng`` when None). A stream
+        of its own lets a learner in another process, given the same
+        environment sounds and seed, find the same prototypes.
 
     Returns
     -------
@@ -138,7 +143,8 @@ def hear_experiment(source, demo_words, *, n_environment=50, k=3, rng, trigger_w
         if w is not None and w not in trigger_words:
             raise ValueError(f"demonstration word {w!r} is not one of the trigger words {trigger_words}")
     environment = source.environment_sample(n_environment, trigger_words, rng)
-    encoder = SpeechEncoder(k=k, **dict(getattr(source, "encoder_options", {}))).fit(environment, rng)
+    encoder = SpeechEncoder(k=k, **dict(getattr(source, "encoder_options", {})))
+    encoder.fit(environment, rng if encoder_rng is None else encoder_rng)
     exp = SpeechExperiment(source, trigger_words, encoder, environment, demo_words, [],
                            np.zeros((0, k)))
     exp.demo_sounds = [exp.utter(w, rng) for w in demo_words]
