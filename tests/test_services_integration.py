@@ -129,6 +129,30 @@ def test_distributed_run_matches_run_seed(run, scenario_file):
     assert [e["selected_task"] for e in record["episodes"]] == [e["selected_task"] for e in reference["episodes"]]
 
 
+def test_with_audio_the_learner_hears_for_itself_and_matches_run_seed(tmp_path, scenario_file):
+    """The learner learns the speech prototypes from the environment waveforms and encodes every
+    utterance itself, with the same result as the single-process experiment."""
+    from imitlang.experiment import run_seed
+    from imitlang.hearing import make_hearing
+    from imitlang.learner import learner_config
+    from imitlang.scenario import load_scenario
+
+    done = subprocess.run(
+        [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario_file), "--seed", "1",
+         "--out", str(tmp_path), "--run-id", "itest-audio", "--timeout", "240"],
+        cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
+    output = done.stdout + done.stderr
+    assert done.returncode == 0, output[-3000:]
+    assert "learned 3 speech prototypes from 50 environment sounds" in output
+    record = json.loads((tmp_path / "itest-audio.json").read_text())
+    scenario = load_scenario(str(scenario_file))
+    reference = run_seed(scenario, 1, learner_config("default"), make_hearing(scenario, "audio"))
+    for key in ("tasks_found", "ari", "tasks", "selection_correct", "reproduction_success"):
+        assert record[key] == reference[key], key
+    assert [e["selected_task"] for e in record["episodes"]] == [e["selected_task"] for e in reference["episodes"]]
+    assert [e["ticks"] for e in record["episodes"]] == [e["ticks"] for e in reference["episodes"]]
+
+
 def test_malformed_input_is_reported_and_the_learner_keeps_serving(tmp_path):
     """A learner alone on a router: garbage on demo/<id> gives error/learner, then status still answers."""
     import socket
