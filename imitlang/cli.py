@@ -100,7 +100,10 @@ def summarize(records: list[dict]) -> dict:
         "framings_correct_in_perfect_seeds": _rate(perfect, "framings_correct", "framings_total") if perfect else None,
         "framing_rate": _rate(records, "framings_correct", "framings_total"),
         "speech_relevance_rate": _rate(records, "speech_relevance_correct", "speech_relevance_total"),
+        "speech_relevance_rate_in_perfect_seeds": (
+            _rate(perfect, "speech_relevance_correct", "speech_relevance_total") if perfect else None),
         "selection_rate": _rate(records, "selection_correct", "selection_total"),
+        "selection_rate_in_perfect_seeds": _rate(perfect, "selection_correct", "selection_total") if perfect else None,
         "reproduction_rate": _rate(records, "reproduction_success", "reproduction_total"),
         "reproduction_rate_per_task": {t: ok / n for t, (ok, n) in sorted(per_task.items())},
     }
@@ -133,6 +136,10 @@ def print_table(records: list[dict], summary: dict, speech_note: str, out=None) 
           f"framing {s['framing_rate']:.1%}; speech relevance {s['speech_relevance_rate']:.1%}; "
           f"selection {s['selection_rate']:.1%}; reproduction {s['reproduction_rate']:.1%} "
           f"({', '.join(f'{t} {v:.0%}' for t, v in s['reproduction_rate_per_task'].items())})", file=out)
+    if s["perfect_grouping_seeds"]:
+        print(f"in the {s['perfect_grouping_seeds']} seeds grouped perfectly: speech relevance "
+              f"{s['speech_relevance_rate_in_perfect_seeds']:.1%}; selection {s['selection_rate_in_perfect_seeds']:.1%}",
+              file=out)
     print(f"speech: {speech_note}", file=out)
 
 

@@ -15,10 +15,13 @@ import numpy as np
 from .framing import Framing, task_space
 from .policy import hand_velocity, policy_outputs
 
-__all__ = ["Demonstration", "context_vector", "SPEECH_DIMS"]
+__all__ = ["Demonstration", "context_vector", "SPEECH_DIMS", "CONTEXT_CHANNELS"]
 
 #: Where the speech vector sits in a context (see :func:`context_vector`).
 SPEECH_DIMS = slice(4, None)
+
+#: The channels of a context: what is perceived as one thing (see :func:`context_vector`).
+CONTEXT_CHANNELS = {"hand": slice(0, 2), "object": slice(2, 4), "speech": SPEECH_DIMS}
 
 
 def context_vector(hand_start: np.ndarray, object_position: np.ndarray, speech: np.ndarray) -> np.ndarray:

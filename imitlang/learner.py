@@ -15,11 +15,12 @@ from typing import Callable
 
 import numpy as np
 
-from .demonstration import SPEECH_DIMS, Demonstration
+from .demonstration import CONTEXT_CHANNELS, SPEECH_DIMS, Demonstration
 from .framing import FRAMINGS, Framing
 from .grouping import GroupingConfig, GroupingResult, GroupingState, group
 from .ilogmr import ILOGMR
 from .selection import TaskRegions, fit_task_regions, log_relevance, speech_relevance, speech_switch_fraction
+from .sharing import RegionPrior, fit_shared_regions
 
 __all__ = ["LearnerConfig", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config"]
 
@@ -33,9 +34,17 @@ class LearnerConfig:
     name : str
         The variant's name, for outputs.
     grouping : GroupingConfig
+    regions : {"separate", "shared"}
+        "separate": every task has its own Gaussian region in every context
+        dimension, from its members alone (II-D as printed,
+        :func:`imitlang.selection.fit_task_regions`). "shared": tasks that
+        are alike in a context channel share one Gaussian there
+        (:func:`imitlang.sharing.fit_shared_regions`).
+    region_prior : RegionPrior
+        The prior of shared regions (used with ``regions="shared"``).
     variance_floor : float
         Task-region variances are at least this fraction of the pooled
-        variance of their dimension (II-D; 0 as printed).
+        variance of their dimension (II-D; 0 as printed; separate regions).
     variance_prior : float
         Pseudo-count of the shrinkage of task-region variances towards the
         pooled variance (:func:`imitlang.selection.fit_task_regions`; 0 as printed).
@@ -52,12 +61,18 @@ class LearnerConfig:
 
     name: str
     grouping: GroupingConfig
-    variance_floor: float
+    variance_floor: float = 0.0
+    regions: str = "separate"
+    region_prior: RegionPrior = RegionPrior()
     variance_prior: float = 0.0
     predictive: bool = False
     n_neighbours: int = 30
     n_components: int = 2
     speech_switch_threshold: float = 0.4
+
+    def __post_init__(self) -> None:
+        if self.regions not in ("separate", "shared"):
+            raise ValueError(f"regions must be 'separate' or 'shared', got {self.regions!r}")
 
 
 VARIANTS: dict[str, LearnerConfig] = {
@@ -78,9 +93,8 @@ VARIANTS: dict[str, LearnerConfig] = {
             push="inverted",
             framing_strength=0.2,
         ),
-        variance_floor=0.05,
-        variance_prior=2.0,
-        predictive=True,
+        regions="shared",
+        region_prior=RegionPrior(mean_strength=0.01, variance_strength=2.0, variance_scale=0.3),
     ),
 }
 
@@ -174,10 +188,14 @@ class Learner:
         """Group the demonstrations, find each task's framing and region."""
         result = group(self.demonstrations, self.config.grouping, self.rng, observer)
         contexts = np.array([d.context for d in self.demonstrations])
-        regions = fit_task_regions(
-            contexts, result.labels, result.n_tasks, self.config.variance_floor, self.config.variance_prior,
-            self.config.predictive,
-        )
+        if self.config.regions == "shared":
+            regions = fit_shared_regions(contexts, result.labels, result.n_tasks, CONTEXT_CHANNELS,
+                                         self.config.region_prior)
+        else:
+            regions = fit_task_regions(
+                contexts, result.labels, result.n_tasks, self.config.variance_floor, self.config.variance_prior,
+                self.config.predictive,
+            )
         concentration = speech_relevance(regions, SPEECH_DIMS)
         relevance = speech_switch_fraction(regions, contexts, result.labels, SPEECH_DIMS)
         self.grouping = result

@@ -45,12 +45,17 @@ class TaskRegions:
     dof : array, shape (n_tasks,), optional
         Degrees of freedom of a Student-t density per task in place of the
         Gaussian (None, as printed).
+    shared : dict of str to list of lists of int, optional
+        For regions shared between tasks (:mod:`imitlang.sharing`), the groups
+        of tasks that share each context channel; None when every task has
+        its own region (II-D as printed).
     """
 
     means: np.ndarray
     variances: np.ndarray
     pooled_variance: np.ndarray
     dof: np.ndarray | None = None
+    shared: dict | None = None
 
     @property
     def n_tasks(self) -> int:
@@ -188,14 +193,16 @@ def speech_switch_fraction(
     fraction : array, shape (n_tasks,)
     """
     contexts = np.asarray(contexts, dtype=float)
+    labels = np.asarray(labels)
     out = np.zeros(regions.n_tasks)
     for t in range(regions.n_tasks):
         others = contexts[labels != t]
         if len(others) == 0:
             continue
+        typical = contexts[labels == t].mean(axis=0)
         switched = 0
         for sound in others[:, speech_dims]:
-            scene = regions.means[t].copy()
+            scene = typical.copy()
             scene[speech_dims] = sound
             switched += select_task(regions, scene) != t
         out[t] = switched / len(others)

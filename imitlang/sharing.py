@@ -1,0 +1,238 @@
+"""Task regions shared between tasks, channel by channel (the default's II-D).
+
+Section II-D gives every task its own Gaussian in every context dimension,
+estimated from its members alone. With four demonstrations per task those
+estimates are noisy, and in a dimension that matters for neither of two tasks
+(the hand's start, in paper2010) the chance difference between their two
+Gaussians alone can decide which one is selected. Yet the demonstrations
+say, for each part of the context, which tasks are alike there: tasks d and
+e of paper2010 hear the same kind of random sounds, tasks a, b and c see the
+object in the same region, every task starts the hand in the same place.
+
+So the default variant asks, for each *channel* of the context (the hand's
+start, the object's position, the speech vector: see
+:data:`imitlang.demonstration.CONTEXT_CHANNELS`), which tasks share one
+distribution there, and gives the tasks that share it one Gaussian estimated
+from all their members. A channel that two tasks share then adds the same
+term to both relevance scores and cancels when they are compared; the
+selection is decided by the channels where they differ, as it should be.
+
+The model of one channel, per dimension ``j`` and independently, is the
+conjugate Normal-inverse-gamma: ``sigma^2 ~ InvGamma(alpha_0, beta_0)``,
+``mu | sigma^2 ~ N(mu_0, sigma^2 / kappa_0)``, ``x | mu, sigma^2 ~ N(mu,
+sigma^2)``, with ``mu_0`` the mean of all demonstrations in that dimension
+and ``beta_0 = alpha_0 * variance_scale * s_j^2`` scaled by their variance
+``s_j^2`` (so the prior is unit-free). Which tasks share is found by
+agglomeration: starting from one group per task, the two groups whose union
+raises the log evidence most are merged (the log Bayes factor of "one
+distribution" over "two", plus ``merge_bias``), until no merge raises it.
+
+Every function here is pure; :func:`fit_shared_regions` returns the
+:class:`~imitlang.selection.TaskRegions` that :func:`~imitlang.selection.log_relevance`
+scores, Gaussian as in II-D.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import gammaln
+
+from .selection import TaskRegions
+
+__all__ = [
+    "RegionPrior",
+    "nig_posterior",
+    "nig_log_evidence",
+    "share_channel",
+    "fit_shared_regions",
+]
+
+
+@dataclass(frozen=True)
+class RegionPrior:
+    """Normal-inverse-gamma prior of one task region, relative to the data.
+
+    Attributes
+    ----------
+    mean_strength : float
+        ``kappa_0``, pseudo-observations behind the prior mean (the mean of
+        all demonstrations). Small: a task's mean is its members' mean.
+    variance_strength : float
+        ``alpha_0``, half the pseudo-observations behind the prior variance.
+    variance_scale : float
+        ``beta_0 = alpha_0 * variance_scale * s^2``, ``s^2`` being the
+        variance of the dimension over all demonstrations (which includes
+        the spread between tasks, hence a fraction of it).
+    merge_bias : float
+        Log prior odds, in nats, added in favour of each merge (0: the
+        evidence alone decides).
+    """
+
+    mean_strength: float = 0.01
+    variance_strength: float = 2.0
+    variance_scale: float = 0.3
+    merge_bias: float = 0.0
+
+    def hyperparameters(self, contexts: np.ndarray) -> tuple[np.ndarray, float, float, np.ndarray]:
+        """``(mu_0, kappa_0, alpha_0, beta_0)`` for data like ``contexts``, shape (n, n_dims).
+
+        ``mu_0`` and ``beta_0`` have shape (n_dims,).
+        """
+        contexts = np.asarray(contexts, dtype=float)
+        pooled = np.maximum(contexts.var(axis=0), 1e-12)
+        beta0 = self.variance_strength * self.variance_scale * pooled
+        return contexts.mean(axis=0), self.mean_strength, self.variance_strength, beta0
+
+
+def nig_posterior(x, mu0, kappa0, alpha0, beta0):
+    """Normal-inverse-gamma posterior of each dimension given the samples ``x``.
+
+    Parameters
+    ----------
+    x : array, shape (n, n_dims)
+    mu0, beta0 : array, shape (n_dims,)
+    kappa0, alpha0 : float
+
+    Returns
+    -------
+    mu_n, kappa_n, alpha_n, beta_n
+        ``mu_n`` and ``beta_n`` of shape (n_dims,); ``kappa_n = kappa_0 + n``,
+        ``alpha_n = alpha_0 + n / 2``,
+        ``beta_n = beta_0 + SS / 2 + kappa_0 n (xbar - mu_0)^2 / (2 kappa_n)``.
+    """
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    n = len(x)
+    mean = x.mean(axis=0)
+    ss = ((x - mean) ** 2).sum(axis=0)
+    kappa_n = kappa0 + n
+    mu_n = (kappa0 * mu0 + n * mean) / kappa_n
+    alpha_n = alpha0 + n / 2
+    beta_n = beta0 + 0.5 * ss + kappa0 * n * (mean - mu0) ** 2 / (2 * kappa_n)
+    return mu_n, kappa_n, alpha_n, beta_n
+
+
+def nig_log_evidence(x, mu0, kappa0, alpha0, beta0) -> float:
+    """Log marginal likelihood of the samples ``x``, summed over dimensions.
+
+    ``log p(x) = sum_j [lnG(alpha_n) - lnG(alpha_0) + alpha_0 ln beta_0j
+    - alpha_n ln beta_nj + (ln kappa_0 - ln kappa_n) / 2 - (n / 2) ln 2 pi]``.
+
+    Parameters
+    ----------
+    x : array, shape (n, n_dims)
+    mu0, beta0 : array, shape (n_dims,)
+    kappa0, alpha0 : float
+
+    Returns
+    -------
+    log_evidence : float
+    """
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    n = len(x)
+    _, kappa_n, alpha_n, beta_n = nig_posterior(x, mu0, kappa0, alpha0, beta0)
+    per_dim = (gammaln(alpha_n) - gammaln(alpha0) + alpha0 * np.log(beta0) - alpha_n * np.log(beta_n)
+               + 0.5 * (np.log(kappa0) - np.log(kappa_n)) - 0.5 * n * np.log(2 * np.pi))
+    return float(np.sum(per_dim))
+
+
+def share_channel(samples, mu0, kappa0, alpha0, beta0, merge_bias: float = 0.0) -> list[list[int]]:
+    """Which tasks share one distribution in a channel, by agglomeration.
+
+    Parameters
+    ----------
+    samples : list of arrays, each shape (n_t, n_dims)
+        The channel's values of each task's members.
+    mu0, beta0 : array, shape (n_dims,)
+    kappa0, alpha0 : float
+        The prior (:meth:`RegionPrior.hyperparameters`).
+    merge_bias : float
+        Log prior odds added to each merge.
+
+    Returns
+    -------
+    groups : list of lists of int
+        A partition of ``range(len(samples))``, each group ascending, groups
+        ordered by their first task.
+    """
+    groups = [[t] for t in range(len(samples))]
+    evidence = {}
+
+    def log_evidence(group):
+        key = tuple(sorted(group))
+        if key not in evidence:
+            evidence[key] = nig_log_evidence(np.concatenate([samples[t] for t in key]), mu0, kappa0, alpha0, beta0)
+        return evidence[key]
+
+    while len(groups) > 1:
+        best_gain, best_pair = 0.0, None
+        for i in range(len(groups)):
+            for j in range(i + 1, len(groups)):
+                gain = (log_evidence(groups[i] + groups[j]) - log_evidence(groups[i]) - log_evidence(groups[j])
+                        + merge_bias)
+                if gain > best_gain:
+                    best_gain, best_pair = gain, (i, j)
+        if best_pair is None:
+            break
+        i, j = best_pair
+        groups[i] = sorted(groups[i] + groups[j])
+        del groups[j]
+    return sorted(groups)
+
+
+def fit_shared_regions(
+    contexts: np.ndarray,
+    labels: np.ndarray,
+    n_tasks: int,
+    channels: dict[str, slice],
+    prior: RegionPrior = RegionPrior(),
+) -> TaskRegions:
+    """Task regions in which tasks alike in a channel share its Gaussian.
+
+    Parameters
+    ----------
+    contexts : array, shape (n_demos, n_context)
+    labels : array of int, shape (n_demos,)
+        Task of each demonstration, in ``0 .. n_tasks - 1``.
+    n_tasks : int
+    channels : dict of str to slice
+        The parts of the context that are shared or not as a whole; they
+        must cover every context dimension once.
+    prior : RegionPrior
+
+    Returns
+    -------
+    regions : TaskRegions
+        ``means`` and ``variances`` of shape (n_tasks, n_context): in each
+        channel, the posterior mean and the predictive variance
+        ``beta_n (kappa_n + 1) / (alpha_n kappa_n)`` of the group the task is
+        in (Gaussian, ``dof`` None); ``shared`` gives the groups of each
+        channel.
+    """
+    contexts = np.asarray(contexts, dtype=float)
+    labels = np.asarray(labels)
+    n_context = contexts.shape[1]
+    covered = np.zeros(n_context, dtype=int)
+    for part in channels.values():
+        covered[part] += 1
+    if not np.all(covered == 1):
+        raise ValueError(f"channels must cover each of the {n_context} context dimensions once, got {channels}")
+    counts = np.bincount(labels, minlength=n_tasks)[:n_tasks]
+    if np.any(counts == 0):
+        raise ValueError(f"tasks {np.flatnonzero(counts == 0).tolist()} have no member demonstrations")
+    mu0, kappa0, alpha0, beta0 = prior.hyperparameters(contexts)
+    means = np.zeros((n_tasks, n_context))
+    variances = np.zeros_like(means)
+    shared = {}
+    for name, part in channels.items():
+        samples = [contexts[labels == t, part] for t in range(n_tasks)]
+        groups = share_channel(samples, mu0[part], kappa0, alpha0, beta0[part], prior.merge_bias)
+        shared[name] = groups
+        for group in groups:
+            mu_n, kappa_n, alpha_n, beta_n = nig_posterior(
+                np.concatenate([samples[t] for t in group]), mu0[part], kappa0, alpha0, beta0[part])
+            for t in group:
+                means[t, part] = mu_n
+                variances[t, part] = beta_n * (kappa_n + 1) / (alpha_n * kappa_n)
+    return TaskRegions(means, variances, np.var(contexts, axis=0), None, shared)

@@ -1,0 +1,123 @@
+"""Shared task regions: the Normal-inverse-gamma pieces and the sharing itself."""
+
+import numpy as np
+import pytest
+from scipy import integrate, stats
+
+from imitlang.demonstration import CONTEXT_CHANNELS
+from imitlang.selection import log_relevance
+from imitlang.sharing import RegionPrior, fit_shared_regions, nig_log_evidence, nig_posterior, share_channel
+
+PRIOR = (np.array([0.3]), 0.5, 2.0, np.array([0.8]))  # mu0, kappa0, alpha0, beta0 of one dimension
+
+
+def test_evidence_of_one_sample_is_the_prior_predictive_student_t():
+    mu0, kappa0, alpha0, beta0 = PRIOR
+    for x in (-2.0, 0.3, 1.7):
+        expected = stats.t.logpdf(x, 2 * alpha0, loc=mu0[0], scale=np.sqrt(beta0[0] * (kappa0 + 1) / (alpha0 * kappa0)))
+        assert nig_log_evidence(np.array([[x]]), *PRIOR) == pytest.approx(expected, abs=1e-10)
+
+
+def test_evidence_is_the_integral_of_likelihood_times_prior():
+    """Two samples, worked numerically: p(x) = int int N(x|mu, s2) N(mu|mu0, s2/k0) IG(s2|a0, b0)."""
+    mu0, kappa0, alpha0, beta0 = PRIOR
+    x = np.array([0.1, 1.2])
+
+    def integrand(mu, s2):
+        return (np.prod(stats.norm.pdf(x, mu, np.sqrt(s2))) * stats.norm.pdf(mu, mu0[0], np.sqrt(s2 / kappa0))
+                * stats.invgamma.pdf(s2, alpha0, scale=beta0[0]))
+
+    value, _ = integrate.dblquad(integrand, 1e-6, 60.0, -15.0, 15.0, epsabs=1e-12)
+    assert nig_log_evidence(x[:, None], *PRIOR) == pytest.approx(np.log(value), abs=1e-4)
+
+
+def test_batch_posterior_equals_one_sample_at_a_time():
+    rng = np.random.default_rng(3)
+    x = rng.normal(1.0, 0.5, size=(7, 2))
+    mu0, kappa0, alpha0, beta0 = np.array([0.0, 2.0]), 0.2, 1.5, np.array([0.3, 0.6])
+    batch = nig_posterior(x, mu0, kappa0, alpha0, beta0)
+    state = (mu0, kappa0, alpha0, beta0)
+    for row in x:
+        state = nig_posterior(row[None], *state)
+    for a, b in zip(batch, state):
+        np.testing.assert_allclose(a, b)
+
+
+def test_tasks_alike_share_and_tasks_apart_do_not_over_many_seeds():
+    """Four tasks of 4 samples: 0 and 1 alike, 2 and 3 each elsewhere (3 also narrower)."""
+    right = 0
+    for seed in range(50):
+        rng = np.random.default_rng(seed)
+        samples = [rng.normal(0.0, 1.0, (4, 1)), rng.normal(0.0, 1.0, (4, 1)),
+                   rng.normal(6.0, 1.0, (4, 1)), rng.normal(-6.0, 0.3, (4, 1))]
+        allx = np.concatenate(samples)
+        mu0, kappa0, alpha0, beta0 = RegionPrior().hyperparameters(allx)
+        groups = share_channel(samples, mu0, kappa0, alpha0, beta0)
+        right += groups == [[0, 1], [2], [3]]
+    assert right >= 45, right
+
+
+def test_sharing_is_equivariant_to_the_order_of_tasks():
+    rng = np.random.default_rng(0)
+    samples = [rng.normal(m, 1.0, (4, 2)) for m in (0.0, 0.1, 5.0, 5.2, 9.0)]
+    mu0, kappa0, alpha0, beta0 = RegionPrior().hyperparameters(np.concatenate(samples))
+    groups = share_channel(samples, mu0, kappa0, alpha0, beta0)
+    perm = [3, 0, 4, 2, 1]
+    permuted = share_channel([samples[p] for p in perm], mu0, kappa0, alpha0, beta0)
+    back = sorted(sorted(perm[i] for i in g) for g in permuted)
+    assert back == groups
+
+
+def _contexts(rng):
+    """Three tasks in the paper's context layout: 0 and 1 differ by speech only, 2 by the object."""
+    rows, labels = [], []
+    for t, (obj, word) in enumerate([((0.0, 1.5), 0), ((0.0, 1.5), 1), ((1.0, -0.9), None)]):
+        for _ in range(4):
+            hand = rng.uniform([-0.25, -1.5], [0.25, -1.25])
+            o = np.array(obj) + rng.uniform(-0.3, 0.3, 2)
+            speech = rng.dirichlet([1, 1, 1]) if word is None else np.eye(3)[word] * 0.8 + 0.1 + rng.normal(0, 0.02, 3)
+            rows.append(np.concatenate([hand, o, speech]))
+            labels.append(t)
+    return np.array(rows), np.array(labels)
+
+
+def test_the_learner_finds_which_tasks_share_each_channel_over_many_seeds():
+    found = []
+    for seed in range(20):
+        contexts, labels = _contexts(np.random.default_rng(seed))
+        found.append(fit_shared_regions(contexts, labels, 3, CONTEXT_CHANNELS).shared)
+    assert sum(s["hand"] == [[0, 1, 2]] for s in found) >= 15  # measured 16 of 20
+    assert sum(s["object"] == [[0, 1], [2]] for s in found) >= 19  # measured 20 of 20
+    assert sum(s["speech"] == [[0], [1], [2]] for s in found) >= 17  # measured 18 of 20
+
+
+def test_a_shared_channel_cancels_between_the_tasks_that_share_it():
+    rng = np.random.default_rng(1)
+    for seed in range(5):
+        contexts, labels = _contexts(np.random.default_rng(seed))
+        regions = fit_shared_regions(contexts, labels, 3, CONTEXT_CHANNELS)
+        for name, groups in regions.shared.items():
+            part = CONTEXT_CHANNELS[name]
+            for group in groups:
+                for t in group[1:]:
+                    np.testing.assert_array_equal(regions.means[t, part], regions.means[group[0], part])
+                    np.testing.assert_array_equal(regions.variances[t, part], regions.variances[group[0], part])
+        # Tasks sharing hand and object: moving those leaves their score difference unchanged.
+        pairs = [(t, u) for t in range(3) for u in range(t + 1, 3)
+                 if all(any(t in g and u in g for g in regions.shared[c]) for c in ("hand", "object"))]
+        assert pairs
+        scene = contexts[0].copy()
+        for t, u in pairs:
+            base = np.subtract(*log_relevance(regions, scene)[[t, u]])
+            for _ in range(5):
+                moved = scene.copy()
+                moved[:4] += rng.normal(0, 0.5, 4)
+                assert np.subtract(*log_relevance(regions, moved)[[t, u]]) == pytest.approx(base)
+
+
+def test_channels_must_cover_the_context_and_tasks_must_have_members():
+    contexts, labels = _contexts(np.random.default_rng(2))
+    with pytest.raises(ValueError, match="cover each"):
+        fit_shared_regions(contexts, labels, 3, {"hand": slice(0, 2), "speech": slice(4, None)})
+    with pytest.raises(ValueError, match=r"tasks \[3\] have no member"):
+        fit_shared_regions(contexts, labels, 4, CONTEXT_CHANNELS)
