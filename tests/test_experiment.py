@@ -33,10 +33,12 @@ def test_default_variant_over_four_seeds(tmp_path):
     assert len(perfect) >= 3
     for s in perfect:
         assert s["framings_correct"] == 5
+        assert s["speech_relevance_correct"] == 5  # speech matters for a, b, c and not for d, e
     total = lambda k: sum(s[k] for s in seeds)  # noqa: E731
-    assert total("selection_correct") >= 0.9 * total("selection_total")
-    assert total("reproduction_success") >= 0.85 * total("reproduction_total")
-    assert total("speech_relevance_correct") >= 0.9 * total("speech_relevance_total")
+    # The thresholds over 20 seeds are 98 % and 90 %; these 4 seeds measured 80/80 and 80/80.
+    assert total("selection_correct") >= 0.975 * total("selection_total")
+    assert total("reproduction_success") >= 0.9 * total("reproduction_total")
+    assert results["summary"]["selection_rate_in_perfect_seeds"] >= 0.975
     assert results["summary"]["seeds"] == 4
 
 
