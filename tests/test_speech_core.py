@@ -110,10 +110,17 @@ def test_encoder_on_tone_words_and_silence():
     v0 = enc.encode(Sound(np.zeros(0, dtype=np.float32), 8000))
     assert v0.shape == (3,) and np.all(np.isfinite(v0))
     assert enc.encode_many(sounds[:4]).shape == (4, 3)
-    for options in ({"clustering": "kmedoids"}, {"similarity": "exp"}):
+    for options in ({"clustering": "kmedoids"}, {"similarity": "exp"}, {"cluster_features": "power"}):
         other = SpeechEncoder(k=3, **options).fit(sounds, np.random.default_rng(0))
         v = other.encode(sounds[0])
         assert v.shape == (3,) and np.all((v > 0) & (v <= 1))
+    power = SpeechEncoder(k=3, cluster_features="power").fit(sounds, np.random.default_rng(0))
+    words = [[s.word for s, lab in zip(sounds, power.labels_) if lab == c] for c in range(3)]
+    assert sorted(ws[0] for ws in words) == ["a", "b", "c"] and all(len(set(ws)) == 1 for ws in words)
+    # clustered on other distances, scaled and encoded with the encoding features
+    assert not np.allclose(power.cluster_distances_, power.distances_)
+    assert power.scale_ == pytest.approx(np.median(power.distances_[np.triu_indices(len(sounds), 1)]))
+    assert enc.cluster_distances_ is enc.distances_
     with pytest.raises(RuntimeError, match="not fitted"):
         SpeechEncoder().encode(sounds[0])
 
@@ -167,3 +174,22 @@ def test_encoder_options_validated():
         SpeechEncoder(similarity="cosine")
     with pytest.raises(ValueError, match="temperature"):
         SpeechEncoder(temperature=0.0)
+    with pytest.raises(ValueError, match="cluster_features"):
+        SpeechEncoder(cluster_features="plp")
+    with pytest.raises(ValueError, match="cluster_power"):
+        SpeechEncoder(cluster_power=0.0)
+
+
+def test_power_law_cepstra():
+    rng = np.random.default_rng(3)
+    w = _tone_word(rng)
+    x = mfcc_trajectory(w, 16000, 8, n_mels=24, compression=0.2)
+    assert x.shape[1] == 8 and x.shape[0] >= 10 and np.all(np.isfinite(x))
+    # with CMVN (the default) loudness does not matter
+    assert np.allclose(mfcc_trajectory(0.1 * w, 16000, 8, n_mels=24, compression=0.2), x, atol=1e-3)
+    assert not np.allclose(mfcc_trajectory(w, 16000, 8, n_mels=24), x)
+    s = mfcc_trajectory(np.zeros(4000, dtype=np.float32), 8000, 8, n_mels=24, compression=0.2)
+    assert s.shape[0] >= 10 and np.all(np.isfinite(s))
+    for bad in (0.0, 1.5, "cube"):
+        with pytest.raises(ValueError, match="compression"):
+            mfcc_trajectory(w, 16000, compression=bad)

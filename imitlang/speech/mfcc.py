@@ -116,7 +116,7 @@ def _trim_frames(log_energy, top_db):
 
 def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
                     mean_normalise=True, variance_normalise=True, trim=True, top_db=30.0,
-                    n_mels=N_MELS):
+                    n_mels=N_MELS, compression="log"):
     """MFCC trajectory of a sound wave.
 
     Parameters
@@ -142,6 +142,15 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
         Trimming threshold in dB.
     n_mels : int, default :data:`N_MELS` (40)
         Mel bands over 20 Hz-:data:`FMAX`.
+    compression : "log" or float, default "log"
+        How the mel band powers are compressed before the DCT: "log" (dB,
+        ordinary MFCCs) or a power-law exponent in (0, 1], e.g. 0.2 (band
+        power ** 0.2, the intensity-to-loudness compression of PLP; quiet
+        bands and the noise floor weigh less than under the log). The
+        power-law cepstra are not loudness-invariant by themselves: use them
+        with ``variance_normalise`` (CMVN), as the encoder's clustering
+        features do (see :class:`~imitlang.speech.prototypes.SpeechEncoder`
+        ``cluster_features``).
 
     Returns
     -------
@@ -155,6 +164,9 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
     """
     if int(n_mfcc) < 1:
         raise ValueError(f"n_mfcc must be >= 1, got {n_mfcc}")
+    if not (isinstance(compression, str) and compression == "log"):
+        if isinstance(compression, str) or not 0 < float(compression) <= 1:
+            raise ValueError(f"compression must be 'log' or an exponent in (0, 1], got {compression!r}")
     w = resample(wave, sample_rate)
     min_len = N_FFT + (MIN_FRAMES - 1) * HOP
     if w.size < min_len:
@@ -164,9 +176,12 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
     power = np.abs(librosa.stft(w, n_fft=N_FFT, hop_length=HOP, center=False)) ** 2
     mel = librosa.feature.melspectrogram(S=power, sr=COMMON_RATE, n_mels=int(n_mels),
                                          fmin=20.0, fmax=FMAX)
-    log_mel = librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None)
+    if isinstance(compression, str):
+        compressed = librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None)
+    else:
+        compressed = (mel + 1e-10) ** float(compression)
     n_total = int(n_mfcc) + (1 if drop_c0 else 0)
-    cc = librosa.feature.mfcc(S=log_mel, n_mfcc=n_total).T  # (n_frames, n_total)
+    cc = librosa.feature.mfcc(S=compressed, n_mfcc=n_total).T  # (n_frames, n_total)
     if trim:
         frame_rms = np.sqrt(power.sum(axis=0) / (N_FFT * N_FFT / 2.0))
         if frame_rms.max() > SILENCE_RMS:

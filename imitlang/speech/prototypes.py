@@ -297,6 +297,24 @@ class SpeechEncoder:
         or :func:`similarity` ``exp(-d / scale_)``.
     temperature : float, default 0.1
         Softmax temperature as a fraction of ``scale_``.
+    cluster_features : {"same", "power"}, default "same"
+        Features of the DTW distances the environment is *clustered* on.
+        "same": the encoding features above. "power": separate clustering
+        features, ``n_mfcc`` cepstra of the ``n_mels`` mel band powers
+        compressed by ``power ** cluster_power`` (instead of the log) with
+        per-utterance CMVN; the prototypes (DBA barycentres, started at the
+        cluster medoids) and every encoding still use the encoding features,
+        so encoding costs the same. Why: on recorded speech the clusters of
+        the encoding features split partly by speaker (same word across two
+        speakers is farther than two words of one speaker); the compressed,
+        per-utterance normalised cepstra link the same word of different
+        speakers (FSDD held-out speakers, 8 seeds, 300 utterances each:
+        0.85 -> 0.96, as good as clustering by the true words, 0.964; see
+        docs/speech.md). Per-utterance CMVN alone (log compression) clusters
+        to 0.88, exponent 1/3 0.93, 0.1-0.2 0.95-0.96. Costs a second
+        pairwise DTW matrix at ``fit`` only.
+    cluster_power : float, default 0.2
+        Exponent of the "power" clustering features, in (0, 1].
 
     Attributes (after ``fit``)
     --------------------------
@@ -311,7 +329,10 @@ class SpeechEncoder:
     scale_ : float
         Median pairwise DTW distance of the fitted sample.
     distances_ : array, shape (n_sounds, n_sounds)
-        The pairwise DTW distances of the fitted sample.
+        The pairwise DTW distances of the fitted sample (encoding features).
+    cluster_distances_ : array, shape (n_sounds, n_sounds)
+        The pairwise DTW distances the sample was clustered on
+        (``distances_`` itself when ``cluster_features="same"``).
     """
 
     k: int = 3
@@ -325,8 +346,14 @@ class SpeechEncoder:
     n_neighbors: int = 10
     similarity: str = "softmax"
     temperature: float = 0.1
+    cluster_features: str = "same"
+    cluster_power: float = 0.2
 
     def __post_init__(self):
+        if self.cluster_features not in ("same", "power"):
+            raise ValueError(f"cluster_features must be 'same' or 'power', got {self.cluster_features!r}")
+        if not 0 < float(self.cluster_power) <= 1:
+            raise ValueError(f"cluster_power must be in (0, 1], got {self.cluster_power}")
         if self.clustering not in ("spectral", "kmedoids"):
             raise ValueError(f"clustering must be 'spectral' or 'kmedoids', got {self.clustering!r}")
         if self.similarity not in ("softmax", "exp"):
@@ -344,6 +371,11 @@ class SpeechEncoder:
         per_utterance = self.normalise == "utterance"
         return mfcc_trajectory(sound.wave, sound.sample_rate, self.n_mfcc, n_mels=self.n_mels,
                                mean_normalise=per_utterance, variance_normalise=per_utterance)
+
+    def _cluster_trajectory(self, sound):
+        """Clustering features of ``cluster_features="power"`` (power-law cepstra, CMVN)."""
+        return mfcc_trajectory(sound.wave, sound.sample_rate, self.n_mfcc, n_mels=self.n_mels,
+                               compression=float(self.cluster_power))
 
     def trajectory(self, sound):
         """MFCC trajectory (n_frames, n_mfcc) of a :class:`~imitlang.speech.sources.Sound`.
@@ -387,15 +419,20 @@ class SpeechEncoder:
             trajectories = [np.ascontiguousarray((t - self.frame_mean_) / self.frame_std_)
                             for t in trajectories]
         d = pairwise_dtw(trajectories)
+        if self.cluster_features == "power":
+            dc = pairwise_dtw([self._cluster_trajectory(s) for s in sounds])
+        else:
+            dc = d
         if self.clustering == "spectral":
-            medoids, labels = spectral_clusters(d, self.k, rng=rng, n_neighbors=self.n_neighbors,
+            medoids, labels = spectral_clusters(dc, self.k, rng=rng, n_neighbors=self.n_neighbors,
                                                 n_restarts=self.n_restarts)
         else:
-            medoids, labels, _ = kmedoids(d, self.k, rng=rng, n_restarts=self.n_restarts)
+            medoids, labels, _ = kmedoids(dc, self.k, rng=rng, n_restarts=self.n_restarts)
         off = d[np.triu_indices(len(sounds), 1)]
         scale = float(np.median(off)) if off.size else 0.0
         self.scale_ = scale if scale > 0 else 1.0
         self.distances_ = d
+        self.cluster_distances_ = dc
         self.prototype_indices_ = medoids
         self.labels_ = labels
         if self.prototype == "medoid":
