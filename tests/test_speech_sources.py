@@ -194,16 +194,18 @@ def test_fsdd_parsing_and_no_reuse():
 
 
 @needs_fsdd
-@pytest.mark.xfail(strict=False, reason="measured 0.85 (0.59-0.94 per seed, 8 seeds) on held-out "
-                   "FSDD speakers with spectral clustering, below the 0.95 target: the clusters still "
-                   "split partly by speaker (seed 0), see docs/speech.md")
 def test_fsdd_held_out_speakers_identify_words():
+    # measured 0.951 (0.933, 0.947, 0.973) on these seeds, 0.965 over seeds 0-7,
+    # with the environment clustered on power-law cepstra (docs/speech.md)
     rates = []
     for seed in range(3):
         rng = np.random.default_rng(seed)
         src = WavDirectorySource(FSDD, prototype_speakers=["jackson", "nicolas"])
         exp = hear_experiment(src, ["1", None, "5", "9"], rng=rng, trigger_words=["1", "5", "9"])
         assert all(s.speaker in ("theo", "yweweler") for s in exp.demo_sounds)
+        # no two trigger words on one prototype (measured: none in 16 seeds)
+        assert sorted(_cluster_words(exp)) == ["1", "5", "9"], _cluster_words(exp)
+        json.dumps(exp.description())
         rates.append(_identification(exp, ["1", "5", "9"], 25, rng))
     assert np.mean(rates) >= 0.95, rates
 

@@ -102,6 +102,8 @@ class SpeechExperiment:
                            else "exp(-dtw / scale)"),
             "temperature": self.encoder.temperature,
             "clustering": self.encoder.clustering,
+            "cluster_features": (self.encoder.cluster_features if self.encoder.cluster_features == "same"
+                                 else f"power-law cepstra (exponent {self.encoder.cluster_power}), CMVN"),
             "features": {"n_mfcc": self.encoder.n_mfcc, "n_mels": self.encoder.n_mels,
                          "normalise": self.encoder.normalise},
             "scale": self.encoder.scale_,
