@@ -110,7 +110,8 @@ def test_encoder_on_tone_words_and_silence():
     v0 = enc.encode(Sound(np.zeros(0, dtype=np.float32), 8000))
     assert v0.shape == (3,) and np.all(np.isfinite(v0))
     assert enc.encode_many(sounds[:4]).shape == (4, 3)
-    for options in ({"clustering": "kmedoids"}, {"similarity": "exp"}, {"cluster_features": "power"}):
+    for options in ({"clustering": "kmedoids"}, {"similarity": "exp"}, {"cluster_features": "power"},
+                    {"energy_weight": 0.5}, {"energy_weight": 0.5, "normalise": "environment"}):
         other = SpeechEncoder(k=3, **options).fit(sounds, np.random.default_rng(0))
         v = other.encode(sounds[0])
         assert v.shape == (3,) and np.all((v > 0) & (v <= 1))
@@ -178,6 +179,8 @@ def test_encoder_options_validated():
         SpeechEncoder(cluster_features="plp")
     with pytest.raises(ValueError, match="cluster_power"):
         SpeechEncoder(cluster_power=0.0)
+    with pytest.raises(ValueError, match="energy_weight"):
+        SpeechEncoder(energy_weight=-1.0)
 
 
 def test_power_law_cepstra():
@@ -193,3 +196,20 @@ def test_power_law_cepstra():
     for bad in (0.0, 1.5, "cube"):
         with pytest.raises(ValueError, match="compression"):
             mfcc_trajectory(w, 16000, compression=bad)
+
+
+def test_relative_energy_column_and_its_weight():
+    rng = np.random.default_rng(4)
+    w = _tone_word(rng)
+    plain = mfcc_trajectory(w, 16000, 8, mean_normalise=False, variance_normalise=False)
+    x = mfcc_trajectory(w, 16000, 8, mean_normalise=False, variance_normalise=False, relative_energy=True)
+    assert x.shape == (plain.shape[0], 9) and np.allclose(x[:, :8], plain)
+    assert x[:, 8].max() == pytest.approx(0.0) and np.all(x[:, 8] <= 0)
+    quiet = mfcc_trajectory(0.1 * w, 16000, 8, mean_normalise=False, variance_normalise=False,
+                            relative_energy=True)
+    assert np.allclose(quiet[:, 8], x[:, 8], atol=1e-2)  # loudness-invariant
+    sounds = [Sound(_tone_word(np.random.default_rng(i)), 16000, "a") for i in range(4)]
+    full = SpeechEncoder(k=2, n_mfcc=8, normalise="environment", energy_weight=1.0).fit(sounds)
+    half = SpeechEncoder(k=2, n_mfcc=8, normalise="environment", energy_weight=0.5).fit(sounds)
+    a, b = full.trajectory(sounds[0]), half.trajectory(sounds[0])
+    assert a.shape[1] == 9 and np.allclose(b[:, :8], a[:, :8]) and np.allclose(b[:, 8], 0.5 * a[:, 8])

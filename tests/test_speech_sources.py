@@ -195,8 +195,9 @@ def test_fsdd_parsing_and_no_reuse():
 
 @needs_fsdd
 def test_fsdd_held_out_speakers_identify_words():
-    # measured 0.951 (0.933, 0.947, 0.973) on these seeds, 0.965 over seeds 0-7,
-    # with the environment clustered on power-law cepstra (docs/speech.md)
+    # measured 0.973 (0.987, 0.960, 0.973) on these seeds, 0.975 over seeds 0-7,
+    # with the environment clustered on power-law cepstra and the relative
+    # energy contour in the encoding features (docs/speech.md)
     rates = []
     for seed in range(3):
         rng = np.random.default_rng(seed)

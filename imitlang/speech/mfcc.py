@@ -116,7 +116,7 @@ def _trim_frames(log_energy, top_db):
 
 def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
                     mean_normalise=True, variance_normalise=True, trim=True, top_db=30.0,
-                    n_mels=N_MELS, compression="log"):
+                    n_mels=N_MELS, compression="log", relative_energy=False):
     """MFCC trajectory of a sound wave.
 
     Parameters
@@ -152,9 +152,16 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
         features do (see :class:`~imitlang.speech.prototypes.SpeechEncoder`
         ``cluster_features``).
 
+    relative_energy : bool, default False
+        Append one more column: c0 minus its largest value over the (trimmed)
+        utterance, i.e. (with ``compression="log"``) each frame's log energy
+        relative to the loudest frame, the energy contour: loudness-invariant,
+        unlike c0 itself.
+        Mean/variance normalisation, when asked, applies to it too.
+
     Returns
     -------
-    trajectory : array, shape (n_frames, n_mfcc), float64
+    trajectory : array, shape (n_frames, n_mfcc [+ 1]), float64
         One row per 10 ms frame, ``n_frames >= MIN_FRAMES``.
 
     Raises
@@ -191,8 +198,12 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
                 start = max(0, min(mid - MIN_FRAMES // 2, cc.shape[0] - MIN_FRAMES))
                 stop = start + MIN_FRAMES
             cc = cc[start:stop]
+    if relative_energy:
+        energy = cc[:, :1] - cc[:, :1].max()  # c0 is the first column whether dropped or not
     if drop_c0:
         cc = cc[:, 1:]
+    if relative_energy:
+        cc = np.hstack([cc, energy])
     if mean_normalise:
         cc = cc - cc.mean(axis=0, keepdims=True)
     if variance_normalise:

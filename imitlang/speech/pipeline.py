@@ -105,7 +105,8 @@ class SpeechExperiment:
             "cluster_features": (self.encoder.cluster_features if self.encoder.cluster_features == "same"
                                  else f"power-law cepstra (exponent {self.encoder.cluster_power}), CMVN"),
             "features": {"n_mfcc": self.encoder.n_mfcc, "n_mels": self.encoder.n_mels,
-                         "normalise": self.encoder.normalise},
+                         "normalise": self.encoder.normalise,
+                         "energy_weight": self.encoder.energy_weight},
             "scale": self.encoder.scale_,
             "trigger_words": list(self.trigger_words),
             "n_environment": len(self.environment),
