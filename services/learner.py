@@ -173,6 +173,11 @@ class LearnerService:
             f"- task {t.index}: demonstrations {t.members}, framing **{t.framing}**, "
             f"speech {'triggers' if t.speech_triggers else 'irrelevant'} ({t.speech_relevance:.2f})"
             for t in self.tasks]
+        shared = self.learner.regions.shared if self.learner.regions is not None else None
+        if shared:
+            lines += ["", "**Task regions shared, channel by channel**", ""] + [
+                f"- {channel}: " + " | ".join("tasks " + ", ".join(map(str, group)) for group in groups)
+                for channel, groups in shared.items()]
         self.recorder.grouping_result("\n".join(lines), states[-1] if states else 0)
         self.bus.state = "ready"
         log(ROLE, f"found {result.n_tasks} tasks after {len(states)} grouping states")

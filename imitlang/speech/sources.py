@@ -395,6 +395,13 @@ class SynthesizerSource(SpeechSource):
         The "ordinary" words (default :data:`ORDINARY_WORDS`).
     """
 
+    encoder_options = {"energy_weight": 0.5}
+    """Synthesized speech: the encoding's defaults plus the relative energy
+    contour (``energy_weight=0.5``): measured with the learner on cached
+    experiments, word identification 0.985 -> 0.992 (seeds 0-19) and selection
+    in the perfectly grouped seeds 374/380 -> 376/380 (seeds 0-19) and
+    395/400 -> 396/400 (seeds 100-119), see docs/speech.md."""
+
     def __init__(self, words=(), voices=DEFAULT_VOICES, rate_range=(130, 200),
                  pitch_range=(30, 70), intonation_range=(30, 70), gain_db_range=(-6.0, 0.0),
                  noise_dbfs_range=(-60.0, -48.0), pause_range=(0.05, 0.25),
