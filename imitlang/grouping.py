@@ -122,7 +122,12 @@ class GroupingResult:
     ----------
     memberships : array, shape (n_demos, n_candidates)
     tasks : array of int, shape (n_tasks,)
-        Candidate columns that have a member with ``m > 0.5`` (paper, fig. 2).
+        Candidate columns that are some demonstration's most probable
+        candidate. Once the grouping has settled these are the columns with
+        a member of ``m > 0.5`` (paper, fig. 2); a demonstration that has
+        joined no task (no membership above 0.5) keeps its most probable
+        candidate as a task of its own rather than being added to another
+        task's data.
     labels : array of int, shape (n_demos,)
         Index into ``tasks`` of each demonstration's most probable task.
     framings : array of int, shape (n_tasks,)
@@ -473,8 +478,6 @@ def group(
         history.append(GroupingState(step, m, tension, m.sum(axis=0), preference))
         if observer is not None:
             observer(history[-1])
-    tasks = np.flatnonzero((m > 0.5).any(axis=0))
-    if len(tasks) == 0:
-        tasks = np.unique(np.argmax(m, axis=1))
-    labels = np.argmax(m[:, tasks], axis=1)
+    # Each demonstration belongs to its most probable candidate (see GroupingResult.tasks).
+    tasks, labels = np.unique(np.argmax(m, axis=1), return_inverse=True)
     return GroupingResult(m, tasks, labels, task_framings(m, diff, tasks), diff, history)
