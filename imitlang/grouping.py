@@ -45,6 +45,7 @@ __all__ = [
     "framing_preference",
     "framing_update",
     "few_tasks_update",
+    "tasks_of",
     "grouping_step",
     "task_framings",
     "group",
@@ -443,6 +444,29 @@ def task_framings(memberships: np.ndarray, diff: np.ndarray, tasks: np.ndarray) 
     return np.argmin(cost, axis=1)
 
 
+def tasks_of(memberships: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The tasks and each demonstration's task, from the memberships.
+
+    Each demonstration belongs to its most probable candidate; the
+    candidates that hold one are the tasks. Once the grouping has settled
+    they are the columns with a member above 0.5 (paper, fig. 2); a
+    demonstration that joined no task stays a task of its own.
+
+    Parameters
+    ----------
+    memberships : array, shape (n_demos, n_candidates)
+
+    Returns
+    -------
+    tasks : array of int, shape (n_tasks,)
+        Candidate columns, ascending.
+    labels : array of int, shape (n_demos,)
+        Index into ``tasks`` of each demonstration's task.
+    """
+    tasks, labels = np.unique(np.argmax(memberships, axis=1), return_inverse=True)
+    return tasks, labels.reshape(-1)
+
+
 def group(
     demonstrations: Sequence[Demonstration],
     config: GroupingConfig,
@@ -478,6 +502,5 @@ def group(
         history.append(GroupingState(step, m, tension, m.sum(axis=0), preference))
         if observer is not None:
             observer(history[-1])
-    # Each demonstration belongs to its most probable candidate (see GroupingResult.tasks).
-    tasks, labels = np.unique(np.argmax(m, axis=1), return_inverse=True)
+    tasks, labels = tasks_of(m)
     return GroupingResult(m, tasks, labels, task_framings(m, diff, tasks), diff, history)

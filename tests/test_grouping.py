@@ -9,6 +9,7 @@ from hypothesis.extra.numpy import arrays
 from imitlang.grouping import (
     GroupingConfig,
     few_tasks_update,
+    tasks_of,
     floor_and_normalize,
     framing_factors,
     framing_preference,
@@ -176,3 +177,17 @@ def test_permuting_demonstrations_permutes_the_step(seed):
     out, _ = grouping_step(m, diff, w, config)
     out_p, _ = grouping_step(m[perm], diff[perm][:, perm], w[perm], config)
     np.testing.assert_allclose(out_p, out[perm], rtol=1e-9, atol=1e-12)
+
+
+def test_tasks_of_settled_memberships_are_the_columns_above_one_half():
+    m = np.array([[0.9, 0.05, 0.05, 0.0], [0.8, 0.1, 0.1, 0.0], [0.0, 0.02, 0.97, 0.01], [0.01, 0.0, 0.98, 0.01]])
+    tasks, labels = tasks_of(m)
+    assert tasks.tolist() == [0, 2] and labels.tolist() == [0, 0, 1, 1]
+
+
+def test_a_demonstration_that_joined_no_task_is_not_put_into_another_task():
+    # Row 2 has no membership above 0.5; its most probable candidate (3) holds no one else.
+    m = np.array([[0.9, 0.05, 0.05, 0.0], [0.85, 0.1, 0.05, 0.0], [0.3, 0.0, 0.3, 0.4], [0.0, 0.02, 0.97, 0.01]])
+    tasks, labels = tasks_of(m)
+    assert tasks.tolist() == [0, 2, 3]
+    assert labels.tolist() == [0, 0, 2, 1]
