@@ -93,8 +93,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             push="inverted",
             framing_strength=0.2,
         ),
-        regions="shared",
-        region_prior=RegionPrior(mean_strength=0.01, variance_strength=2.0, variance_scale=0.3),
+        regions="shared",  # with RegionPrior()'s measured defaults
     ),
 }
 

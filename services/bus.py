@@ -129,6 +129,20 @@ class Service:
         except queue.Empty:
             return None
 
+    def handle_next(self, handler: Callable[[Item], None], timeout: float) -> None:
+        """Hand the next item (if one comes within ``timeout``) to ``handler``.
+
+        An exception in the handler rejects that item with its message; the
+        service keeps serving.
+        """
+        item = self.next(timeout)
+        if item is None:
+            return
+        try:
+            handler(item)
+        except Exception as exc:  # noqa: BLE001 - report and keep serving
+            self.reject(item, f"{type(exc).__name__}: {exc}")
+
     def parse(self, model: type[Message], item: Item) -> Message | None:
         """Validate an item's payload; on failure report it and return None."""
         try:

@@ -271,15 +271,7 @@ def serve(args) -> int:
             if time.monotonic() > deadline:
                 log(ROLE, f"lifetime of {args.lifetime} s over; stopping")
                 break
-            item = bus.next(0.5)
-            if item is not None:
-                try:
-                    service.handle(item)
-                except Exception as exc:  # noqa: BLE001 - report and keep serving
-                    if item.query is not None:
-                        bus.reject(item, f"{type(exc).__name__}: {exc}")
-                    else:
-                        bus.reject(item, f"{type(exc).__name__}: {exc}")
+            bus.handle_next(service.handle, 0.5)
     recorder.close()
     log(ROLE, "stopped")
     return 0

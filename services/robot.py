@@ -151,12 +151,7 @@ def serve(args) -> int:
                 outcome = service.run_episode(service.pending.popleft())
                 bus.put(k.episode(outcome.episode), outcome)
                 continue
-            item = bus.next(0.5)
-            if item is not None:
-                try:
-                    service.handle(item)
-                except Exception as exc:  # noqa: BLE001 - report and keep serving
-                    bus.reject(item, f"{type(exc).__name__}: {exc}")
+            bus.handle_next(service.handle, 0.5)
     recorder.close()
     log(ROLE, "stopped")
     return 0

@@ -41,6 +41,19 @@ from .dtw import dtw_barycenter, dtw_to_many, pairwise_dtw
 from .mfcc import mfcc_trajectory
 
 
+def _check_distances(distances, k):
+    """The distance matrix as float64, shape (n, n), refused if it cannot be clustered into k."""
+    d = np.asarray(distances, dtype=np.float64)
+    if d.ndim != 2 or d.shape[0] != d.shape[1]:
+        raise ValueError(f"distances must be a square (n, n) matrix, got shape {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise ValueError("distances contain NaN or infinite values")
+    n = d.shape[0]
+    if not 1 <= k <= n:
+        raise ValueError(f"k must be between 1 and the number of items ({n}), got {k}")
+    return d
+
+
 def _init_plusplus(distances, k, rng):
     """k-medoids++ seeding: first medoid uniform, next ones with probability ~ d^2."""
     n = distances.shape[0]
@@ -102,14 +115,7 @@ def kmedoids(distances, k=3, *, rng, n_restarts=10, max_iter=100):
     cost : float
         Sum of each item's distance to its medoid.
     """
-    d = np.asarray(distances, dtype=np.float64)
-    if d.ndim != 2 or d.shape[0] != d.shape[1]:
-        raise ValueError(f"distances must be a square (n, n) matrix, got shape {d.shape}")
-    if not np.all(np.isfinite(d)):
-        raise ValueError("distances contain NaN or infinite values")
-    n = d.shape[0]
-    if not 1 <= k <= n:
-        raise ValueError(f"k must be between 1 and the number of items ({n}), got {k}")
+    d = _check_distances(distances, k)
     best = None
     for _ in range(max(1, n_restarts)):
         result = _kmedoids_once(d, _init_plusplus(d, k, rng), max_iter)
@@ -188,14 +194,8 @@ def spectral_clusters(distances, k=3, *, rng, n_neighbors=10, n_restarts=10):
     labels : array, shape (n,), int
         Cluster of each item, index into ``medoids``.
     """
-    d = np.asarray(distances, dtype=np.float64)
-    if d.ndim != 2 or d.shape[0] != d.shape[1]:
-        raise ValueError(f"distances must be a square (n, n) matrix, got shape {d.shape}")
-    if not np.all(np.isfinite(d)):
-        raise ValueError("distances contain NaN or infinite values")
+    d = _check_distances(distances, k)
     n = d.shape[0]
-    if not 1 <= k <= n:
-        raise ValueError(f"k must be between 1 and the number of items ({n}), got {k}")
     if k == 1 or n <= k:
         labels = np.zeros(n, dtype=int) if k == 1 else np.arange(n)
     else:
