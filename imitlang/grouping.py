@@ -46,6 +46,7 @@ __all__ = [
     "framing_update",
     "few_tasks_update",
     "tasks_of",
+    "join_fragments",
     "grouping_step",
     "task_framings",
     "group",
@@ -76,6 +77,10 @@ class GroupingConfig:
         Exponent on every framing factor (1 as printed). With ``W_mf``
         averaging 1, full-strength factors multiply over all ``n`` and swamp
         the policy update; ``1 / (n_demos - 1)`` makes them a geometric mean.
+    join_fragments : bool
+        After the last step, unsettled tasks that are closer to each other
+        than to any settled task become one task (:func:`join_fragments`;
+        False as printed).
     steps, floor, mix : int, float, float
         50 steps, the floor 0.0001 and the 0.5 mixing of II-C.
     """
@@ -86,6 +91,7 @@ class GroupingConfig:
     preference: Literal["printed", "mean_one"] = "printed"
     push: Literal["printed", "inverted"] = "printed"
     framing_strength: float = 1.0
+    join_fragments: bool = False
     steps: int = 50
     floor: float = 1e-4
     mix: float = 0.5
@@ -467,6 +473,72 @@ def tasks_of(memberships: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return tasks, labels.reshape(-1)
 
 
+def join_fragments(
+    memberships: np.ndarray, differences: np.ndarray, tasks: np.ndarray, labels: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unsettled tasks that are closer to each other than to any settled task become one task.
+
+    A task is settled when one of its members has a membership above 0.5 in
+    its column (paper, fig. 2); the others are fragments of a task whose
+    demonstrations never agreed within the 50 steps (in paper2010, task a
+    when its objects lie far apart, so that the approaches differ). The
+    distance of two groups of demonstrations is the mean policy difference
+    ``diff_mnf`` over their pairs, in the framing where it is least. The two
+    fragments nearest to each other are joined while they are nearer to each
+    other than either is to any settled task; a fragment with no such
+    partner stays as it is (a demonstration that joined nothing stays a task
+    of its own, :func:`tasks_of`).
+
+    Parameters
+    ----------
+    memberships : array, shape (n_demos, n_candidates)
+    differences : array, shape (n_demos, n_demos, n_framings)
+        ``diff_mnf``.
+    tasks : array of int, shape (n_tasks,)
+    labels : array of int, shape (n_demos,)
+        As returned by :func:`tasks_of`.
+
+    Returns
+    -------
+    tasks : array of int, shape (n_joined,)
+        For each task, the candidate column of its heaviest part, in the
+        order of the parts' first columns.
+    labels : array of int, shape (n_demos,)
+        Index into the returned ``tasks``.
+    """
+    diff = 0.5 * (differences + differences.transpose(1, 0, 2))
+    groups = [list(np.flatnonzero(labels == t)) for t in range(len(tasks))]
+    columns = [[int(c)] for c in tasks]
+    settled = [bool(memberships[:, c].max() > 0.5) for c in tasks]
+
+    def distance(a, b):
+        return float(diff[np.ix_(a, b)].mean(axis=(0, 1)).min())
+
+    while True:
+        fragments = [i for i, ok in enumerate(settled) if not ok]
+        nearest_settled = {
+            i: min((distance(groups[i], groups[j]) for j, ok in enumerate(settled) if ok), default=np.inf)
+            for i in fragments}
+        best = None
+        for x, i in enumerate(fragments):
+            for j in fragments[x + 1:]:
+                d = distance(groups[i], groups[j])
+                if d < min(nearest_settled[i], nearest_settled[j]) and (best is None or d < best[0]):
+                    best = (d, i, j)
+        if best is None:
+            break
+        _, i, j = best
+        groups[i] += groups.pop(j)
+        columns[i] += columns.pop(j)
+        settled.pop(j)
+    mass = memberships.sum(axis=0)
+    joined = np.array([max(cols, key=lambda c: mass[c]) for cols in columns], dtype=int)
+    new_labels = np.empty(len(labels), dtype=int)
+    for t, members in enumerate(groups):
+        new_labels[members] = t
+    return joined, new_labels
+
+
 def group(
     demonstrations: Sequence[Demonstration],
     config: GroupingConfig,
@@ -503,4 +575,9 @@ def group(
         if observer is not None:
             observer(history[-1])
     tasks, labels = tasks_of(m)
-    return GroupingResult(m, tasks, labels, task_framings(m, diff, tasks), diff, history)
+    if config.join_fragments:
+        tasks, labels = join_fragments(m, diff, tasks, labels)
+    # each demonstration's weight in a task: its membership in the task's column or, for a member
+    # of a joined task, in its own part's column (its most probable one)
+    weights = np.stack([np.where(labels == t, m.max(axis=1), m[:, c]) for t, c in enumerate(tasks)], axis=1)
+    return GroupingResult(m, tasks, labels, task_framings(weights, diff, np.arange(len(tasks))), diff, history)

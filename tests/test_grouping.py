@@ -15,6 +15,7 @@ from imitlang.grouping import (
     framing_preference,
     framing_update,
     grouping_step,
+    join_fragments,
     policy_update,
     policy_weights,
     task_framings,
@@ -191,3 +192,71 @@ def test_a_demonstration_that_joined_no_task_is_not_put_into_another_task():
     tasks, labels = tasks_of(m)
     assert tasks.tolist() == [0, 2, 3]
     assert labels.tolist() == [0, 0, 2, 1]
+
+
+def _two_framing_differences(blocks):
+    """diff_mnf of shape (n, n, 2) from a block matrix of group distances; framing 1 is worse everywhere."""
+    d = np.asarray(blocks, dtype=float)
+    np.fill_diagonal(d, 0.0)
+    return np.stack([d, d + 1.0], axis=2)
+
+
+def test_fragments_nearer_each_other_than_any_settled_task_become_one_task():
+    # Demonstrations 0-2: a settled task (column 0). 3 and 4 half-settled in column 1, 5 in no task.
+    m = np.array([[0.98, 0.01, 0.01], [0.97, 0.02, 0.01], [0.99, 0.0, 0.01],
+                  [0.1, 0.5, 0.4], [0.12, 0.48, 0.4], [0.3, 0.3, 0.4]])
+    near, far = 0.2, 1.0
+    d = np.full((6, 6), far)
+    d[:3, :3] = 0.05
+    d[3:, 3:] = near
+    tasks, labels = tasks_of(m)
+    assert labels.tolist() == [0, 0, 0, 1, 1, 2]
+    joined, labels = join_fragments(m, _two_framing_differences(d), tasks, labels)
+    assert labels.tolist() == [0, 0, 0, 1, 1, 1]
+    assert joined.tolist() == [0, 1]  # the heavier part's column
+
+
+def test_a_fragment_nearer_a_settled_task_than_the_other_fragment_is_not_joined():
+    m = np.array([[0.98, 0.01, 0.01], [0.97, 0.02, 0.01], [0.99, 0.0, 0.01],
+                  [0.1, 0.45, 0.45], [0.12, 0.46, 0.42], [0.3, 0.3, 0.4]])
+    d = np.full((6, 6), 1.0)
+    d[:3, :3] = 0.05
+    d[3:5, 3:5] = 0.2
+    d[5, :3] = d[:3, 5] = 0.5  # demonstration 5 is nearer the settled task than the fragment 3-4
+    tasks, labels = tasks_of(m)
+    joined, labels = join_fragments(m, _two_framing_differences(d), tasks, labels)
+    assert labels.tolist() == [0, 0, 0, 1, 1, 2]
+    assert joined.tolist() == tasks.tolist()
+
+
+def test_settled_memberships_are_left_as_they_are():
+    m = np.array([[0.9, 0.05, 0.05, 0.0], [0.8, 0.1, 0.1, 0.0], [0.0, 0.02, 0.97, 0.01], [0.01, 0.0, 0.98, 0.01]])
+    d = _two_framing_differences(np.full((4, 4), 0.01))  # even when all are alike
+    tasks, labels = tasks_of(m)
+    joined, joined_labels = join_fragments(m, d, tasks, labels)
+    assert joined.tolist() == tasks.tolist() and joined_labels.tolist() == labels.tolist()
+
+
+@pytest.mark.parametrize("seed", [5, 23, 35])
+def test_default_grouping_finds_the_task_whose_demonstrations_never_settle(seed):
+    """In these seeds of paper2010 (of 0-199) task a's four demonstrations stay fragments after 50 steps."""
+    import dataclasses
+
+    from imitlang.experiment import SeedStreams, make_demonstrations
+    from imitlang.grouping import group
+    from imitlang.learner import learner_config
+    from imitlang.metrics import adjusted_rand_index
+    from imitlang.oracle import OracleHearing
+    from imitlang.scenario import load_scenario
+
+    scenario = load_scenario("paper2010")
+    streams = SeedStreams.from_seed(seed)
+    demos, plan = make_demonstrations(scenario, OracleHearing(scenario.trigger_words), streams)
+    truth = [t.name for t in plan]
+    config = learner_config("default").grouping
+    state = streams.learner.bit_generator.state
+    without = group(demos, dataclasses.replace(config, join_fragments=False), streams.learner)
+    streams.learner.bit_generator.state = state
+    result = group(demos, config, streams.learner)
+    assert adjusted_rand_index(truth, without.labels) < 1
+    assert adjusted_rand_index(truth, result.labels) == 1.0 and result.n_tasks == 5
