@@ -92,6 +92,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             preference="mean_one",
             push="inverted",
             framing_strength=0.2,
+            join_fragments=True,
         ),
         regions="shared",  # with RegionPrior()'s measured defaults
     ),

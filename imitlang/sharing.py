@@ -22,7 +22,7 @@ conjugate Normal-inverse-gamma: ``sigma^2 ~ InvGamma(alpha_0, beta_0)``,
 ``mu | sigma^2 ~ N(mu_0, sigma^2 / kappa_0)``, ``x | mu, sigma^2 ~ N(mu,
 sigma^2)``, with ``mu_0`` the mean of all demonstrations in that dimension
 and ``beta_0 = alpha_0 * variance_scale * s_j^2`` scaled by their variance
-``s_j^2`` (so the prior is unit-free). Which tasks share is found by
+``s_j^2`` (so the prior is unit-free), ``variance_scale`` set per channel. Which tasks share is found by
 agglomeration: starting from one group per task, the two groups whose union
 raises the log evidence most are merged (the log Bayes factor of "one
 distribution" over "two", plus ``merge_bias``), until no merge raises it.
@@ -65,6 +65,19 @@ class RegionPrior:
         ``beta_0 = alpha_0 * variance_scale * s^2``, ``s^2`` being the
         variance of the dimension over all demonstrations (which includes
         the spread between tasks, hence a fraction of it).
+    channel_variance_scales : tuple of (str, float) pairs
+        ``variance_scale`` of the named channels, in place of the one above.
+        Default: the object's position 0.1. How much of a channel's variance
+        is spread *between* tasks differs by channel. In paper2010 the object
+        lies above the table for a, b and c, near the hand for d and e, so
+        most of its variance is between tasks; a fraction 0.3 of it gave d
+        and e object regions several times wider than their members' spread
+        (e's y standard deviation 0.52 against 0.22), so a chance sound could
+        outweigh where the object is. Measured (docs/algorithm.md, "Region
+        prior per channel"): the evidence (type-II maximum likelihood over
+        scales and partitions) peaks at 0.03-0.1 for the object channel in
+        every data set; selection at 0.1 is better than at 0.3 in all six
+        sets of cached experiments (synthesizer, oracle, FSDD).
     merge_bias : float
         Log prior odds, in nats, added in favour of each merge (0: the
         evidence alone decides).
@@ -73,16 +86,24 @@ class RegionPrior:
     mean_strength: float = 0.01
     variance_strength: float = 2.0
     variance_scale: float = 0.3
+    channel_variance_scales: tuple[tuple[str, float], ...] = (("object", 0.1),)
     merge_bias: float = 0.0
 
-    def hyperparameters(self, contexts: np.ndarray) -> tuple[np.ndarray, float, float, np.ndarray]:
+    def scale_of(self, channel: str | None) -> float:
+        """``variance_scale`` of a channel (the common one for None or an unnamed channel)."""
+        return dict(self.channel_variance_scales).get(channel, self.variance_scale)
+
+    def hyperparameters(
+        self, contexts: np.ndarray, channel: str | None = None
+    ) -> tuple[np.ndarray, float, float, np.ndarray]:
         """``(mu_0, kappa_0, alpha_0, beta_0)`` for data like ``contexts``, shape (n, n_dims).
 
-        ``mu_0`` and ``beta_0`` have shape (n_dims,).
+        ``mu_0`` and ``beta_0`` have shape (n_dims,); ``channel`` names the
+        context channel the columns are, for its variance scale.
         """
         contexts = np.asarray(contexts, dtype=float)
         pooled = np.maximum(contexts.var(axis=0), 1e-12)
-        beta0 = self.variance_strength * self.variance_scale * pooled
+        beta0 = self.variance_strength * self.scale_of(channel) * pooled
         return contexts.mean(axis=0), self.mean_strength, self.variance_strength, beta0
 
 
@@ -221,17 +242,17 @@ def fit_shared_regions(
     counts = np.bincount(labels, minlength=n_tasks)[:n_tasks]
     if np.any(counts == 0):
         raise ValueError(f"tasks {np.flatnonzero(counts == 0).tolist()} have no member demonstrations")
-    mu0, kappa0, alpha0, beta0 = prior.hyperparameters(contexts)
     means = np.zeros((n_tasks, n_context))
     variances = np.zeros_like(means)
     shared = {}
     for name, part in channels.items():
+        mu0, kappa0, alpha0, beta0 = prior.hyperparameters(contexts[:, part], name)
         samples = [contexts[labels == t, part] for t in range(n_tasks)]
-        groups = share_channel(samples, mu0[part], kappa0, alpha0, beta0[part], prior.merge_bias)
+        groups = share_channel(samples, mu0, kappa0, alpha0, beta0, prior.merge_bias)
         shared[name] = groups
         for group in groups:
             mu_n, kappa_n, alpha_n, beta_n = nig_posterior(
-                np.concatenate([samples[t] for t in group]), mu0[part], kappa0, alpha0, beta0[part])
+                np.concatenate([samples[t] for t in group]), mu0, kappa0, alpha0, beta0)
             for t in group:
                 means[t, part] = mu_n
                 variances[t, part] = beta_n * (kappa_n + 1) / (alpha_n * kappa_n)

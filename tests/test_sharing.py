@@ -121,3 +121,32 @@ def test_channels_must_cover_the_context_and_tasks_must_have_members():
         fit_shared_regions(contexts, labels, 3, {"hand": slice(0, 2), "speech": slice(4, None)})
     with pytest.raises(ValueError, match=r"tasks \[3\] have no member"):
         fit_shared_regions(contexts, labels, 4, CONTEXT_CHANNELS)
+
+
+def test_channel_variance_scale_replaces_the_common_one_for_that_channel_only():
+    prior = RegionPrior(variance_scale=0.3, channel_variance_scales=(("object", 0.1),))
+    x = np.random.default_rng(0).normal(0.0, 2.0, (20, 2))
+    *_, beta_object = prior.hyperparameters(x, "object")
+    *_, beta_speech = prior.hyperparameters(x, "speech")
+    np.testing.assert_allclose(beta_object / beta_speech, 1 / 3)
+    assert prior.scale_of(None) == prior.scale_of("hand") == 0.3
+
+
+def test_regions_of_tasks_far_apart_stay_near_their_members_spread_over_many_seeds():
+    """Two tasks whose channel values lie far apart (most of the channel's variance is between them).
+
+    Four members each: the prior still widens each region, but with the object channel's scale by
+    less than 2.5 times the true spread, with the common scale (0.3 of the total variance, which is
+    nearly all between the tasks) by more than 3 times.
+    """
+    ratios = {"object": [], "hand": []}
+    for seed in range(30):
+        rng = np.random.default_rng(seed)
+        x = np.concatenate([rng.normal(-1.5, 0.2, (4, 1)), rng.normal(1.5, 0.2, (4, 1))])
+        labels = np.repeat([0, 1], 4)
+        for channel in ratios:
+            regions = fit_shared_regions(x, labels, 2, {channel: slice(0, 1)})
+            assert regions.shared[channel] == [[0], [1]]
+            ratios[channel].append(np.sqrt(regions.variances[:, 0]).max() / 0.2)
+    assert np.median(ratios["object"]) < 2.5, np.median(ratios["object"])
+    assert np.median(ratios["hand"]) > 3.0, np.median(ratios["hand"])
