@@ -20,7 +20,7 @@ from .framing import FRAMINGS, Framing
 from .grouping import GroupingConfig, GroupingResult, GroupingState, group
 from .ilogmr import ILOGMR
 from .selection import TaskRegions, fit_task_regions, log_relevance, speech_relevance, speech_switch_fraction
-from .sharing import RegionPrior, fit_shared_regions
+from .sharing import RegionPrior, fit_shared_regions, with_background_channel
 
 __all__ = ["LearnerConfig", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config"]
 
@@ -57,6 +57,12 @@ class LearnerConfig:
         Speech counts as a trigger of a task when other sounds heard make the
         learner select another task in that task's typical scene more often
         than this (:func:`imitlang.selection.speech_switch_fraction`).
+    speech_background : bool
+        With shared regions: once the learner has found the tasks speech does
+        not trigger, they get one speech region fitted on all their sounds,
+        and the others share speech among themselves
+        (:func:`imitlang.sharing.with_background_channel`). The verdicts are
+        those of the regions before. False: the regions found first select.
     """
 
     name: str
@@ -69,6 +75,7 @@ class LearnerConfig:
     n_neighbours: int = 30
     n_components: int = 2
     speech_switch_threshold: float = 0.4
+    speech_background: bool = False
 
     def __post_init__(self) -> None:
         if self.regions not in ("separate", "shared"):
@@ -95,6 +102,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             join_fragments=True,
         ),
         regions="shared",  # with RegionPrior()'s measured defaults
+        speech_background=True,
     ),
 }
 
@@ -198,6 +206,10 @@ class Learner:
             )
         concentration = speech_relevance(regions, SPEECH_DIMS)
         relevance = speech_switch_fraction(regions, contexts, result.labels, SPEECH_DIMS)
+        triggers = relevance > self.config.speech_switch_threshold
+        if self.config.regions == "shared" and self.config.speech_background and not triggers.all():
+            regions = with_background_channel(regions, contexts, result.labels, "speech", CONTEXT_CHANNELS["speech"],
+                                              np.flatnonzero(~triggers), self.config.region_prior)
         self.grouping = result
         self.regions = regions
         self.tasks = [
@@ -208,7 +220,7 @@ class Learner:
                 framing=self.config.grouping.framings[result.framings[t]],
                 speech_relevance=float(relevance[t]),
                 speech_concentration=float(concentration[t]),
-                speech_triggers=bool(relevance[t] > self.config.speech_switch_threshold),
+                speech_triggers=bool(triggers[t]),
             )
             for t in range(result.n_tasks)
         ]

@@ -47,6 +47,7 @@ __all__ = [
     "nig_log_evidence",
     "share_channel",
     "fit_shared_regions",
+    "with_background_channel",
 ]
 
 
@@ -246,14 +247,73 @@ def fit_shared_regions(
     variances = np.zeros_like(means)
     shared = {}
     for name, part in channels.items():
-        mu0, kappa0, alpha0, beta0 = prior.hyperparameters(contexts[:, part], name)
-        samples = [contexts[labels == t, part] for t in range(n_tasks)]
-        groups = share_channel(samples, mu0, kappa0, alpha0, beta0, prior.merge_bias)
-        shared[name] = groups
-        for group in groups:
-            mu_n, kappa_n, alpha_n, beta_n = nig_posterior(
-                np.concatenate([samples[t] for t in group]), mu0, kappa0, alpha0, beta0)
-            for t in group:
-                means[t, part] = mu_n
-                variances[t, part] = beta_n * (kappa_n + 1) / (alpha_n * kappa_n)
+        shared[name] = _fit_channel(contexts, labels, range(n_tasks), part, name, prior, means, variances)
     return TaskRegions(means, variances, np.var(contexts, axis=0), None, shared)
+
+
+def _fit_channel(contexts, labels, tasks, part, name, prior, means, variances, background=()):
+    """Share channel ``part`` among ``tasks`` and write their regions into ``means``, ``variances``.
+
+    The ``background`` tasks are not shared by the evidence: they form one
+    group of their own. Returns the groups (lists of task indices, sorted).
+    """
+    mu0, kappa0, alpha0, beta0 = prior.hyperparameters(contexts[:, part], name)
+    tasks = [t for t in tasks if t not in set(background)]
+    samples = [contexts[labels == t, part] for t in tasks]
+    groups = [[tasks[i] for i in g] for g in share_channel(samples, mu0, kappa0, alpha0, beta0, prior.merge_bias)]
+    if len(background):
+        groups = sorted(groups + [sorted(int(t) for t in background)])
+    for group in groups:
+        mu_n, kappa_n, alpha_n, beta_n = nig_posterior(contexts[np.isin(labels, group), part], mu0, kappa0, alpha0,
+                                                      beta0)
+        for t in group:
+            means[t, part] = mu_n
+            variances[t, part] = beta_n * (kappa_n + 1) / (alpha_n * kappa_n)
+    return groups
+
+
+def with_background_channel(
+    regions: TaskRegions,
+    contexts: np.ndarray,
+    labels: np.ndarray,
+    channel: str,
+    part: slice,
+    background: np.ndarray,
+    prior: RegionPrior = RegionPrior(),
+) -> TaskRegions:
+    """The regions with one channel re-fitted: a single background region for the tasks it does not trigger.
+
+    Once the learner has found that what is said does not trigger tasks d
+    and e (:func:`~imitlang.selection.speech_switch_fraction`), their speech
+    regions are one region fitted on all the sounds heard in them, so the
+    channel adds the same term to both and cancels between them; the tasks
+    it does trigger share that channel among themselves as in
+    :func:`fit_shared_regions`. Without it, four random sounds per task can
+    put d's speech region with one trigger task and e's with another, and a
+    random sound then decides between d and e.
+
+    Parameters
+    ----------
+    regions : TaskRegions
+        From :func:`fit_shared_regions`; other channels are kept.
+    contexts : array, shape (n_demos, n_context)
+    labels : array of int, shape (n_demos,)
+    channel : str
+        Its name in ``regions.shared``.
+    part : slice
+        Its dimensions.
+    background : array of int
+        The tasks the channel does not trigger.
+    prior : RegionPrior
+
+    Returns
+    -------
+    regions : TaskRegions
+    """
+    contexts = np.asarray(contexts, dtype=float)
+    labels = np.asarray(labels)
+    means, variances = regions.means.copy(), regions.variances.copy()
+    shared = dict(regions.shared or {})
+    shared[channel] = _fit_channel(contexts, labels, range(regions.n_tasks), part, channel, prior, means, variances,
+                                   background=[int(t) for t in background])
+    return TaskRegions(means, variances, regions.pooled_variance, regions.dof, shared)

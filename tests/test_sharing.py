@@ -150,3 +150,33 @@ def test_regions_of_tasks_far_apart_stay_near_their_members_spread_over_many_see
             ratios[channel].append(np.sqrt(regions.variances[:, 0]).max() / 0.2)
     assert np.median(ratios["object"]) < 2.5, np.median(ratios["object"])
     assert np.median(ratios["hand"]) > 3.0, np.median(ratios["hand"])
+
+
+def test_background_channel_gives_the_untriggered_tasks_one_region_and_reshares_the_rest():
+    from imitlang.sharing import with_background_channel
+
+    rng = np.random.default_rng(3)
+    vertices = np.eye(3)
+    speech = [vertices[t] + rng.normal(0, 0.03, (4, 3)) for t in range(3)]  # a, b, c: one word each
+    speech += [rng.dirichlet(np.ones(3), 4) for _ in range(2)]  # d, e: any sound
+    labels = np.repeat(np.arange(5), 4)
+    objects = np.concatenate([rng.normal(m, 0.2, (4, 2)) for m in ([0, 1.5], [0, 1.5], [0, 1.5], [-0.6, -0.9], [1, -0.9])])
+    hands = rng.normal([0, -1.4], 0.1, (20, 2))
+    contexts = np.concatenate([hands, objects, np.concatenate(speech)], axis=1)
+    regions = fit_shared_regions(contexts, labels, 5, CONTEXT_CHANNELS)
+    after = with_background_channel(regions, contexts, labels, "speech", CONTEXT_CHANNELS["speech"], np.array([3, 4]))
+    sp = CONTEXT_CHANNELS["speech"]
+    np.testing.assert_array_equal(after.means[3, sp], after.means[4, sp])
+    np.testing.assert_array_equal(after.variances[3, sp], after.variances[4, sp])
+    np.testing.assert_allclose(after.means[3, sp], contexts[12:, sp].mean(axis=0), atol=0.01)
+    assert [3, 4] in after.shared["speech"] and all(len(g) == 1 for g in after.shared["speech"] if 3 not in g)
+    for t in range(3):  # a trigger task's region comes from its own sounds only
+        np.testing.assert_allclose(after.means[t, sp], speech[t].mean(axis=0), atol=0.01)
+    other = np.r_[0:4]
+    np.testing.assert_array_equal(after.means[:, other], regions.means[:, other])
+    assert after.shared["object"] == regions.shared["object"]
+    # the speech term no longer differs between d and e, whatever is said
+    for sound in rng.dirichlet(np.ones(3), 20):
+        scene = np.concatenate([[0, -1.4], [-0.6, -0.9], sound])
+        z = log_relevance(after, scene) - log_relevance(after, np.concatenate([scene[:4], [1 / 3] * 3]))
+        assert z[3] == pytest.approx(z[4])
