@@ -20,7 +20,7 @@ from .framing import FRAMINGS, Framing
 from .grouping import GroupingConfig, GroupingResult, GroupingState, group
 from .ilogmr import ILOGMR
 from .selection import TaskRegions, fit_task_regions, log_relevance, speech_relevance, speech_switch_fraction
-from .sharing import RegionPrior, fit_shared_regions, with_background_channel
+from .sharing import RegionPrior, fit_shared_regions, speech_background_regions
 
 __all__ = ["LearnerConfig", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config"]
 
@@ -60,9 +60,11 @@ class LearnerConfig:
     speech_background : bool
         With shared regions: once the learner has found the tasks speech does
         not trigger, they get one speech region fitted on all their sounds,
-        and the others share speech among themselves
-        (:func:`imitlang.sharing.with_background_channel`). The verdicts are
-        those of the regions before. False: the regions found first select.
+        and each task it triggers its own
+        (:func:`imitlang.sharing.with_background_channel`); the verdicts are
+        taken again with these regions until they agree
+        (:func:`imitlang.sharing.speech_background_regions`). False: the
+        regions found first select, and give the verdicts.
     """
 
     name: str
@@ -205,11 +207,13 @@ class Learner:
                 self.config.predictive,
             )
         concentration = speech_relevance(regions, SPEECH_DIMS)
-        relevance = speech_switch_fraction(regions, contexts, result.labels, SPEECH_DIMS)
-        triggers = relevance > self.config.speech_switch_threshold
-        if self.config.regions == "shared" and self.config.speech_background and not triggers.all():
-            regions = with_background_channel(regions, contexts, result.labels, "speech", CONTEXT_CHANNELS["speech"],
-                                              np.flatnonzero(~triggers), self.config.region_prior)
+        if self.config.regions == "shared" and self.config.speech_background:
+            regions, relevance, triggers = speech_background_regions(
+                regions, contexts, result.labels, SPEECH_DIMS, self.config.speech_switch_threshold,
+                self.config.region_prior)
+        else:
+            relevance = speech_switch_fraction(regions, contexts, result.labels, SPEECH_DIMS)
+            triggers = relevance > self.config.speech_switch_threshold
         self.grouping = result
         self.regions = regions
         self.tasks = [

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import gammaln
 
-from .selection import TaskRegions
+from .selection import TaskRegions, speech_switch_fraction
 
 __all__ = [
     "RegionPrior",
@@ -48,6 +48,7 @@ __all__ = [
     "share_channel",
     "fit_shared_regions",
     "with_background_channel",
+    "speech_background_regions",
 ]
 
 
@@ -68,17 +69,21 @@ class RegionPrior:
         the spread between tasks, hence a fraction of it).
     channel_variance_scales : tuple of (str, float) pairs
         ``variance_scale`` of the named channels, in place of the one above.
-        Default: the object's position 0.1. How much of a channel's variance
-        is spread *between* tasks differs by channel. In paper2010 the object
-        lies above the table for a, b and c, near the hand for d and e, so
-        most of its variance is between tasks; a fraction 0.3 of it gave d
-        and e object regions several times wider than their members' spread
-        (e's y standard deviation 0.52 against 0.22), so a chance sound could
-        outweigh where the object is. Measured (docs/algorithm.md, "Region
-        prior per channel"): the evidence (type-II maximum likelihood over
-        scales and partitions) peaks at 0.03-0.1 for the object channel in
-        every data set; selection at 0.1 is better than at 0.3 in all six
-        sets of cached experiments (synthesizer, oracle, FSDD).
+        Default: the hand's start 1, the object's position 0.1. How much of
+        a channel's variance is spread *between* tasks differs by channel.
+        In paper2010 the object lies above the table for a, b and c, near
+        the hand for d and e, so most of its variance is between tasks; a
+        fraction 0.3 of it gave d and e object regions several times wider
+        than their members' spread (e's y standard deviation 0.52 against
+        0.22), so a chance sound could outweigh where the object is. Every
+        task starts the hand in the same region, so its variance is all
+        within tasks; a fraction 0.3 of it let four starts that happen to lie
+        close together split off a narrow region of their own, and a scene
+        starting elsewhere then lost that task. The evidence (type-II maximum
+        likelihood over scales and partitions) peaks at 0.03-0.1 for the
+        object and at about 1 for the hand in every data set; with these
+        scales selection is better than with 0.3 in all six sets of cached
+        experiments (docs/algorithm.md, "Region prior per channel").
     merge_bias : float
         Log prior odds, in nats, added in favour of each merge (0: the
         evidence alone decides).
@@ -87,7 +92,7 @@ class RegionPrior:
     mean_strength: float = 0.01
     variance_strength: float = 2.0
     variance_scale: float = 0.3
-    channel_variance_scales: tuple[tuple[str, float], ...] = (("object", 0.1),)
+    channel_variance_scales: tuple[tuple[str, float], ...] = (("hand", 1.0), ("object", 0.1))
     merge_bias: float = 0.0
 
     def scale_of(self, channel: str | None) -> float:
@@ -247,29 +252,22 @@ def fit_shared_regions(
     variances = np.zeros_like(means)
     shared = {}
     for name, part in channels.items():
-        shared[name] = _fit_channel(contexts, labels, range(n_tasks), part, name, prior, means, variances)
+        mu0, kappa0, alpha0, beta0 = prior.hyperparameters(contexts[:, part], name)
+        samples = [contexts[labels == t, part] for t in range(n_tasks)]
+        shared[name] = share_channel(samples, mu0, kappa0, alpha0, beta0, prior.merge_bias)
+        _fit_groups(contexts, labels, shared[name], part, name, prior, means, variances)
     return TaskRegions(means, variances, np.var(contexts, axis=0), None, shared)
 
 
-def _fit_channel(contexts, labels, tasks, part, name, prior, means, variances, background=()):
-    """Share channel ``part`` among ``tasks`` and write their regions into ``means``, ``variances``.
-
-    The ``background`` tasks are not shared by the evidence: they form one
-    group of their own. Returns the groups (lists of task indices, sorted).
-    """
+def _fit_groups(contexts, labels, groups, part, name, prior, means, variances):
+    """Write each group's region in channel ``part`` (posterior mean, predictive variance) for its tasks."""
     mu0, kappa0, alpha0, beta0 = prior.hyperparameters(contexts[:, part], name)
-    tasks = [t for t in tasks if t not in set(background)]
-    samples = [contexts[labels == t, part] for t in tasks]
-    groups = [[tasks[i] for i in g] for g in share_channel(samples, mu0, kappa0, alpha0, beta0, prior.merge_bias)]
-    if len(background):
-        groups = sorted(groups + [sorted(int(t) for t in background)])
     for group in groups:
         mu_n, kappa_n, alpha_n, beta_n = nig_posterior(contexts[np.isin(labels, group), part], mu0, kappa0, alpha0,
                                                       beta0)
         for t in group:
             means[t, part] = mu_n
             variances[t, part] = beta_n * (kappa_n + 1) / (alpha_n * kappa_n)
-    return groups
 
 
 def with_background_channel(
@@ -281,16 +279,18 @@ def with_background_channel(
     background: np.ndarray,
     prior: RegionPrior = RegionPrior(),
 ) -> TaskRegions:
-    """The regions with one channel re-fitted: a single background region for the tasks it does not trigger.
+    """The regions with one channel re-fitted from what the learner found it triggers.
 
     Once the learner has found that what is said does not trigger tasks d
     and e (:func:`~imitlang.selection.speech_switch_fraction`), their speech
-    regions are one region fitted on all the sounds heard in them, so the
-    channel adds the same term to both and cancels between them; the tasks
-    it does trigger share that channel among themselves as in
-    :func:`fit_shared_regions`. Without it, four random sounds per task can
-    put d's speech region with one trigger task and e's with another, and a
-    random sound then decides between d and e.
+    regions become one region fitted on all the sounds heard in them, so the
+    channel adds the same term to both and cancels between them; each task
+    it does trigger gets its own region from its own members, since two
+    triggered tasks that shared it could no longer be told apart by what
+    triggers them. Before, with four sounds per task, d's speech region
+    could be shared with one trigger task and e's with another, and a random
+    sound then decided between d and e; or a trigger word heard ambiguously
+    in one demonstration merged two trigger tasks.
 
     Parameters
     ----------
@@ -309,11 +309,73 @@ def with_background_channel(
     Returns
     -------
     regions : TaskRegions
+        ``shared[channel]`` is one group per triggered task and one group of
+        the background tasks.
     """
     contexts = np.asarray(contexts, dtype=float)
     labels = np.asarray(labels)
+    background = sorted(int(t) for t in background)
+    groups = sorted([[t] for t in range(regions.n_tasks) if t not in background] + ([background] if background else []))
     means, variances = regions.means.copy(), regions.variances.copy()
-    shared = dict(regions.shared or {})
-    shared[channel] = _fit_channel(contexts, labels, range(regions.n_tasks), part, channel, prior, means, variances,
-                                   background=[int(t) for t in background])
+    _fit_groups(contexts, labels, groups, part, channel, prior, means, variances)
+    shared = {**(regions.shared or {}), channel: groups}
     return TaskRegions(means, variances, regions.pooled_variance, regions.dof, shared)
+
+
+def speech_background_regions(
+    regions: TaskRegions,
+    contexts: np.ndarray,
+    labels: np.ndarray,
+    part: slice,
+    threshold: float,
+    prior: RegionPrior = RegionPrior(),
+    max_rounds: int = 5,
+) -> tuple[TaskRegions, np.ndarray, np.ndarray]:
+    """Speech regions and the verdicts "speech triggers this task" that agree with each other.
+
+    The verdicts of ``regions`` (:func:`~imitlang.selection.speech_switch_fraction`
+    above ``threshold``) give the background tasks of
+    :func:`with_background_channel`; the verdicts are then taken again with
+    the regions they produced, until they no longer change (at most
+    ``max_rounds`` rounds; measured, one round always sufficed). A verdict
+    taken with regions in which d's four random sounds happen to sit apart
+    from e's says that sounds switch d away; with the background region
+    that split is gone, and so is the wrong verdict (FSDD cached
+    experiments: speech relevance right 277/285 -> 283/285, docs/algorithm.md).
+
+    Parameters
+    ----------
+    regions : TaskRegions
+        From :func:`fit_shared_regions`.
+    contexts : array, shape (n_demos, n_context)
+    labels : array of int, shape (n_demos,)
+    part : slice
+        The speech dimensions (channel "speech").
+    threshold : float
+    prior : RegionPrior
+    max_rounds : int
+
+    Returns
+    -------
+    regions : TaskRegions
+    fraction : array, shape (n_tasks,)
+        The switch fraction of each task with the returned regions (with
+        the regions before, when they find every task triggered: then the
+        first regions are returned).
+    triggers : array of bool, shape (n_tasks,)
+        ``fraction > threshold``; if the verdicts still changed after
+        ``max_rounds``, the verdicts the returned regions were built from.
+    """
+    first = regions
+    fraction = speech_switch_fraction(first, contexts, labels, part)
+    triggers = fraction > threshold
+    for round_ in range(max_rounds):
+        if triggers.all():  # nothing in the background: the first regions
+            return first, fraction, triggers
+        regions = with_background_channel(first, contexts, labels, "speech", part, np.flatnonzero(~triggers), prior)
+        fraction = speech_switch_fraction(regions, contexts, labels, part)
+        again = fraction > threshold
+        if np.array_equal(again, triggers) or round_ == max_rounds - 1:
+            break
+        triggers = again
+    return regions, fraction, triggers

@@ -137,9 +137,9 @@ def test_regions_of_tasks_far_apart_stay_near_their_members_spread_over_many_see
 
     Four members each: the prior still widens each region, but with the object channel's scale by
     less than 2.5 times the true spread, with the common scale (0.3 of the total variance, which is
-    nearly all between the tasks) by more than 3 times.
+    nearly all between the tasks, here the speech channel's) by more than 3 times.
     """
-    ratios = {"object": [], "hand": []}
+    ratios = {"object": [], "speech": []}
     for seed in range(30):
         rng = np.random.default_rng(seed)
         x = np.concatenate([rng.normal(-1.5, 0.2, (4, 1)), rng.normal(1.5, 0.2, (4, 1))])
@@ -149,10 +149,36 @@ def test_regions_of_tasks_far_apart_stay_near_their_members_spread_over_many_see
             assert regions.shared[channel] == [[0], [1]]
             ratios[channel].append(np.sqrt(regions.variances[:, 0]).max() / 0.2)
     assert np.median(ratios["object"]) < 2.5, np.median(ratios["object"])
-    assert np.median(ratios["hand"]) > 3.0, np.median(ratios["hand"])
+    assert np.median(ratios["speech"]) > 3.0, np.median(ratios["speech"])
 
 
-def test_background_channel_gives_the_untriggered_tasks_one_region_and_reshares_the_rest():
+def _paper2010_like_contexts(rng):
+    """Contexts of 5 tasks x 4 demonstrations: a, b, c each hear one word, d and e any sound."""
+    vertices = np.eye(3)
+    speech = [vertices[t] + rng.normal(0, 0.03, (4, 3)) for t in range(3)]
+    speech += [rng.dirichlet(np.ones(3), 4) for _ in range(2)]
+    objects = np.concatenate([rng.normal(m, 0.2, (4, 2)) for m in ([0, 1.5], [0, 1.5], [0, 1.5], [-0.6, -0.9], [1, -0.9])])
+    hands = rng.normal([0, -1.4], 0.1, (20, 2))
+    return np.concatenate([hands, objects, np.concatenate(speech)], axis=1), np.repeat(np.arange(5), 4), speech
+
+
+def test_speech_verdicts_and_background_regions_agree_over_many_seeds():
+    from imitlang.selection import speech_switch_fraction
+    from imitlang.sharing import speech_background_regions
+
+    sp = CONTEXT_CHANNELS["speech"]
+    right = 0
+    for seed in range(20):
+        contexts, labels, _ = _paper2010_like_contexts(np.random.default_rng(seed))
+        first = fit_shared_regions(contexts, labels, 5, CONTEXT_CHANNELS)
+        regions, fraction, triggers = speech_background_regions(first, contexts, labels, sp, 0.4)
+        np.testing.assert_allclose(fraction, speech_switch_fraction(regions, contexts, labels, sp))
+        assert np.array_equal(triggers, fraction > 0.4)  # the verdicts are those of the regions returned
+        right += triggers.tolist() == [True, True, True, False, False]
+    assert right >= 19, right
+
+
+def test_background_channel_gives_the_untriggered_tasks_one_region_and_the_others_their_own():
     from imitlang.sharing import with_background_channel
 
     rng = np.random.default_rng(3)
@@ -180,3 +206,16 @@ def test_background_channel_gives_the_untriggered_tasks_one_region_and_reshares_
         scene = np.concatenate([[0, -1.4], [-0.6, -0.9], sound])
         z = log_relevance(after, scene) - log_relevance(after, np.concatenate([scene[:4], [1 / 3] * 3]))
         assert z[3] == pytest.approx(z[4])
+
+
+def test_tasks_alike_in_a_channel_with_all_its_variance_within_tasks_share_it_over_many_seeds():
+    """Five tasks whose hand starts come from one region: the hand channel's scale keeps them together."""
+    together = {"hand": 0, "speech": 0}
+    for seed in range(50):
+        rng = np.random.default_rng(seed)
+        x = rng.uniform([-0.25, -1.5], [0.25, -1.25], (20, 2))
+        labels = np.repeat(np.arange(5), 4)
+        for channel in together:
+            together[channel] += fit_shared_regions(x, labels, 5, {channel: slice(0, 2)}).shared[channel] == [[0, 1, 2, 3, 4]]
+    assert together["hand"] >= 45, together
+    assert together["hand"] > together["speech"], together
