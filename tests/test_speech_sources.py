@@ -149,6 +149,25 @@ def test_make_source_errors(tmp_path):
         WavDirectorySource(tmp_path)
 
 
+def test_random_words_of_the_demonstrations_do_not_repeat_before_all_are_used(tmp_path):
+    # 3 trigger words and 7 others (like FSDD digits with 1, 5, 9 as trigger words), four takes each
+    names = [f"{w}_ann_{i}.wav" for w in "0123456789" for i in range(4)]
+    _write_wavs(tmp_path, tuple(names))
+    src = WavDirectorySource(tmp_path)
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        words = src.random_other_words(["1", "5", "9"], 8, rng)
+        assert len(words) == 8 and not set(words) & {"1", "5", "9"}
+        assert len(set(words[:7])) == 7  # a full round of the 7 other words before any repeats
+    exp = hear_experiment(src, ["1", None, None, None, None, None, None, None, None], n_environment=3, k=1,
+                          rng=np.random.default_rng(0), trigger_words=["1"])
+    heard = [s.word for s in exp.demo_sounds[1:]]
+    assert len(set(heard)) == 8  # 9 other words: eight different ones
+    assert src.random_other_words(["1"], 0, rng) == []
+    with pytest.raises(ValueError, match="no word other than"):
+        src.random_other_words(src.words(), 1, rng)
+
+
 def _write_wavs(folder, names, sr=8000):
     import soundfile
 

@@ -123,7 +123,9 @@ def hear_experiment(source, demo_words, *, n_environment=50, k=3, rng, trigger_w
     source : SpeechSource
     demo_words : sequence of (str or None), length n_demos
         For each demonstration its trigger word, or None for "a random word
-        different from the trigger words" (paper III-A, tasks d and e).
+        different from the trigger words" (paper III-A, tasks d and e); these
+        random words are drawn without repeats until every other word of the
+        source has been used (:meth:`~imitlang.speech.sources.SpeechSource.random_other_words`).
     n_environment : int, default 50
         Environment sounds sampled before learning (paper II-A).
     k : int, default 3
@@ -150,6 +152,8 @@ def hear_experiment(source, demo_words, *, n_environment=50, k=3, rng, trigger_w
     encoder.fit(environment, rng if encoder_rng is None else encoder_rng)
     exp = SpeechExperiment(source, trigger_words, encoder, environment, demo_words, [],
                            np.zeros((0, k)))
-    exp.demo_sounds = [exp.utter(w, rng) for w in demo_words]
+    # the demonstrations' random words vary as a demonstrator's would: no repeat before all are used
+    random_words = iter(source.random_other_words(trigger_words, demo_words.count(None), rng))
+    exp.demo_sounds = [exp.utter(next(random_words) if w is None else w, rng) for w in demo_words]
     exp.demo_speech = encoder.encode_many(exp.demo_sounds)
     return exp

@@ -6,8 +6,10 @@ Every source has the same interface:
 * ``utterance(word, rng) -> Sound``: a new utterance of a word;
 * ``environment_sample(n, words, rng) -> list[Sound]``: the n sounds the
   learner hears around it before learning (paper II-A: 50);
-* ``other_words(trigger_words)`` / ``random_other_word(trigger_words, rng)``:
-  words "different from the trigger words" (paper III-A, tasks d and e);
+* ``other_words(trigger_words)`` / ``random_other_word(trigger_words, rng)`` /
+  ``random_other_words(trigger_words, n, rng)``: words "different from the
+  trigger words" (paper III-A, tasks d and e), the last without repeats
+  until every other word has been used;
 * ``description() -> dict``: JSON-able account of where the sounds come from.
 
 Environment composition (see :meth:`SpeechSource.environment_sample`): the
@@ -127,6 +129,34 @@ class SpeechSource:
                              f"in this source (words present: {self.words()})")
         return others[int(rng.integers(len(others)))]
 
+    def random_other_words(self, trigger_words, n, rng):
+        """``n`` random words different from the trigger words, none repeated before all are used.
+
+        Successive random permutations of :meth:`other_words`: with 7 other
+        words (FSDD digits besides three trigger words) eight draws repeat one
+        word once, where four independent draws give a task the same
+        "random" word four times with probability 1/343 (a repeat: 0.65),
+        which then looks like a trigger word.
+
+        Returns
+        -------
+        words : list of n str
+
+        Raises
+        ------
+        ValueError
+            If every word of the source is a trigger word (and n > 0).
+        """
+        n = int(n)
+        others = self.other_words(trigger_words)
+        if n <= 0:
+            return []
+        if not others:
+            raise ValueError(f"no word other than the trigger words {list(trigger_words)} "
+                             f"in this source (words present: {self.words()})")
+        pool = np.concatenate([rng.permutation(len(others)) for _ in range(int(np.ceil(n / len(others))))])
+        return [others[i] for i in pool[:n]]
+
     def environment_sample(self, n, words, rng):
         """The n sounds the learner samples from its environment before learning.
 
@@ -163,10 +193,7 @@ class SpeechSource:
         if words:
             start = int(rng.integers(len(words)))
             plan += [words[(start + i) % len(words)] for i in range(n_trigger)]
-        if n_other:
-            reps = int(np.ceil(n_other / len(others)))
-            pool = np.concatenate([rng.permutation(len(others)) for _ in range(reps)])
-            plan += [others[i] for i in pool[:n_other]]
+        plan += self.random_other_words(words, n_other, rng)
         plan += [None] * n_silence
         order = rng.permutation(len(plan))
         return [self._silence(rng) if plan[i] is None
