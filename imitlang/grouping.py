@@ -487,7 +487,8 @@ def join_fragments(
     fragments nearest to each other are joined while they are nearer to each
     other than either is to any settled task; a fragment with no such
     partner stays as it is (a demonstration that joined nothing stays a task
-    of its own, :func:`tasks_of`).
+    of its own, :func:`tasks_of`). With no settled task at all nothing is
+    joined.
 
     Parameters
     ----------
@@ -510,6 +511,8 @@ def join_fragments(
     groups = [list(np.flatnonzero(labels == t)) for t in range(len(tasks))]
     columns = [[int(c)] for c in tasks]
     settled = [bool(memberships[:, c].max() > 0.5) for c in tasks]
+    if not any(settled):  # nothing to measure "nearer" against: the grouping has not settled at all
+        return np.asarray(tasks, dtype=int), np.asarray(labels, dtype=int)
 
     def distance(a, b):
         return float(diff[np.ix_(a, b)].mean(axis=(0, 1)).min())

@@ -229,6 +229,15 @@ def test_a_fragment_nearer_a_settled_task_than_the_other_fragment_is_not_joined(
     assert joined.tolist() == tasks.tolist()
 
 
+def test_nothing_is_joined_when_no_task_has_settled():
+    m = np.full((4, 4), 0.25)
+    m[np.arange(4), np.arange(4)] = 0.4
+    m = m / m.sum(axis=1, keepdims=True)
+    tasks, labels = tasks_of(m)
+    joined, joined_labels = join_fragments(m, _two_framing_differences(np.full((4, 4), 0.01)), tasks, labels)
+    assert joined.tolist() == tasks.tolist() and joined_labels.tolist() == labels.tolist()
+
+
 def test_settled_memberships_are_left_as_they_are():
     m = np.array([[0.9, 0.05, 0.05, 0.0], [0.8, 0.1, 0.1, 0.0], [0.0, 0.02, 0.97, 0.01], [0.01, 0.0, 0.98, 0.01]])
     d = _two_framing_differences(np.full((4, 4), 0.01))  # even when all are alike
