@@ -22,10 +22,17 @@ conjugate Normal-inverse-gamma: ``sigma^2 ~ InvGamma(alpha_0, beta_0)``,
 ``mu | sigma^2 ~ N(mu_0, sigma^2 / kappa_0)``, ``x | mu, sigma^2 ~ N(mu,
 sigma^2)``, with ``mu_0`` the mean of all demonstrations in that dimension
 and ``beta_0 = alpha_0 * variance_scale * s_j^2`` scaled by their variance
-``s_j^2`` (so the prior is unit-free), ``variance_scale`` set per channel. Which tasks share is found by
-agglomeration: starting from one group per task, the two groups whose union
-raises the log evidence most are merged (the log Bayes factor of "one
-distribution" over "two", plus ``merge_bias``), until no merge raises it.
+``s_j^2`` (so the prior is unit-free), ``variance_scale`` set per channel
+(:class:`RegionPrior`). Which tasks share is found by agglomeration:
+starting from one group per task, the two groups whose union raises the log
+evidence most are merged (the log Bayes factor of "one distribution" over
+"two", plus ``merge_bias``), until no merge raises it.
+
+Speech then follows the learner's own verdict on it
+(:func:`speech_background_regions`): the tasks it does not trigger share one
+background speech region, each task it triggers has its own
+(:func:`with_background_channel`), and the verdicts are taken again with
+these regions until they agree.
 
 Every function here is pure; :func:`fit_shared_regions` returns the
 :class:`~imitlang.selection.TaskRegions` that :func:`~imitlang.selection.log_relevance`
