@@ -259,19 +259,20 @@ def fit_shared_regions(
     variances = np.zeros_like(means)
     shared = {}
     for name, part in channels.items():
-        mu0, kappa0, alpha0, beta0 = prior.hyperparameters(contexts[:, part], name)
+        hyper = prior.hyperparameters(contexts[:, part], name)
         samples = [contexts[labels == t, part] for t in range(n_tasks)]
-        shared[name] = share_channel(samples, mu0, kappa0, alpha0, beta0, prior.merge_bias)
-        _fit_groups(contexts, labels, shared[name], part, name, prior, means, variances)
+        shared[name] = share_channel(samples, *hyper, prior.merge_bias)
+        _fit_groups(contexts, labels, shared[name], part, hyper, means, variances)
     return TaskRegions(means, variances, np.var(contexts, axis=0), None, shared)
 
 
-def _fit_groups(contexts, labels, groups, part, name, prior, means, variances):
-    """Write each group's region in channel ``part`` (posterior mean, predictive variance) for its tasks."""
-    mu0, kappa0, alpha0, beta0 = prior.hyperparameters(contexts[:, part], name)
+def _fit_groups(contexts, labels, groups, part, hyper, means, variances):
+    """Write each group's region in channel ``part`` (posterior mean, predictive variance) for its tasks.
+
+    ``hyper`` is the channel's ``(mu_0, kappa_0, alpha_0, beta_0)`` (:meth:`RegionPrior.hyperparameters`).
+    """
     for group in groups:
-        mu_n, kappa_n, alpha_n, beta_n = nig_posterior(contexts[np.isin(labels, group), part], mu0, kappa0, alpha0,
-                                                      beta0)
+        mu_n, kappa_n, alpha_n, beta_n = nig_posterior(contexts[np.isin(labels, group), part], *hyper)
         for t in group:
             means[t, part] = mu_n
             variances[t, part] = beta_n * (kappa_n + 1) / (alpha_n * kappa_n)
@@ -324,7 +325,7 @@ def with_background_channel(
     background = sorted(int(t) for t in background)
     groups = sorted([[t] for t in range(regions.n_tasks) if t not in background] + ([background] if background else []))
     means, variances = regions.means.copy(), regions.variances.copy()
-    _fit_groups(contexts, labels, groups, part, channel, prior, means, variances)
+    _fit_groups(contexts, labels, groups, part, prior.hyperparameters(contexts[:, part], channel), means, variances)
     shared = {**(regions.shared or {}), channel: groups}
     return TaskRegions(means, variances, regions.pooled_variance, regions.dof, shared)
 

@@ -182,13 +182,7 @@ def test_background_channel_gives_the_untriggered_tasks_one_region_and_the_other
     from imitlang.sharing import with_background_channel
 
     rng = np.random.default_rng(3)
-    vertices = np.eye(3)
-    speech = [vertices[t] + rng.normal(0, 0.03, (4, 3)) for t in range(3)]  # a, b, c: one word each
-    speech += [rng.dirichlet(np.ones(3), 4) for _ in range(2)]  # d, e: any sound
-    labels = np.repeat(np.arange(5), 4)
-    objects = np.concatenate([rng.normal(m, 0.2, (4, 2)) for m in ([0, 1.5], [0, 1.5], [0, 1.5], [-0.6, -0.9], [1, -0.9])])
-    hands = rng.normal([0, -1.4], 0.1, (20, 2))
-    contexts = np.concatenate([hands, objects, np.concatenate(speech)], axis=1)
+    contexts, labels, speech = _paper2010_like_contexts(rng)
     regions = fit_shared_regions(contexts, labels, 5, CONTEXT_CHANNELS)
     after = with_background_channel(regions, contexts, labels, "speech", CONTEXT_CHANNELS["speech"], np.array([3, 4]))
     sp = CONTEXT_CHANNELS["speech"]
