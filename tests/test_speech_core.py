@@ -5,6 +5,7 @@ import pytest
 
 from imitlang.speech import (SpeechEncoder, Sound, dtw_distance, kmedoids, make_silence,
                              mfcc_trajectory, pairwise_dtw, softmax_similarity, spectral_clusters)
+from imitlang.speech.mfcc import plp_cepstra, plp_trajectory, subtract_noise
 
 
 def _tone_word(rng, sr=16000, stretch=1.0):
@@ -181,6 +182,8 @@ def test_encoder_options_validated():
         SpeechEncoder(cluster_power=0.0)
     with pytest.raises(ValueError, match="energy_weight"):
         SpeechEncoder(energy_weight=-1.0)
+    with pytest.raises(ValueError, match="plp_order"):
+        SpeechEncoder(plp_order=40, n_mels=40)
 
 
 def test_power_law_cepstra():
@@ -213,3 +216,50 @@ def test_relative_energy_column_and_its_weight():
     half = SpeechEncoder(k=2, n_mfcc=8, normalise="environment", energy_weight=0.5).fit(sounds)
     a, b = full.trajectory(sounds[0]), half.trajectory(sounds[0])
     assert a.shape[1] == 9 and np.allclose(b[:, :8], a[:, :8]) and np.allclose(b[:, 8], 0.5 * a[:, 8])
+
+
+def test_noise_subtraction_by_hand():
+    # one band: four frames of noise at 1 and a word at 10; the 20th percentile is 1
+    out = subtract_noise(np.array([[1.0, 1.0, 1.0, 1.0, 10.0]]))
+    assert np.allclose(out, [[0.3, 0.3, 0.3, 0.3, 9.3]])
+    # the spectral floor: never below 5 % of the band's power
+    out = subtract_noise(np.array([[1.0, 1.0, 1.0, 1.0, 10.0]]), over_subtraction=1.0)
+    assert np.allclose(out, [[0.05, 0.05, 0.05, 0.05, 9.0]])
+
+
+@pytest.mark.parametrize("rho", [-0.6, 0.3, 0.5])
+def test_plp_cepstra_of_a_one_pole_spectrum(rho):
+    # auditory spectrum S(w) = 1 / |1 - rho e^{-jw}|^2 on 256 bands over [0, pi]: 1 / A(z) has
+    # A(z) = 1 - rho z^-1, whose cepstrum is c_m = rho^m / m, for any model order >= 1
+    w = np.linspace(0.0, np.pi, 256)
+    spectrum = 1.0 / np.abs(1.0 - rho * np.exp(-1j * w)) ** 2
+    power = np.repeat((spectrum ** 3)[:, None], 2, axis=1)  # the cube root undoes ** 3
+    expected = rho ** np.arange(1, 7) / np.arange(1, 7)
+    for order in (1, 4):
+        c = plp_cepstra(power, order=order, n_ceps=6)
+        assert c.shape == (2, 6)
+        assert np.allclose(c, expected, atol=2e-3)
+    flat = plp_cepstra(np.ones((24, 3)), order=5, n_ceps=8)
+    assert np.allclose(flat, 0.0, atol=1e-9)
+    with pytest.raises(ValueError, match="order"):
+        plp_cepstra(np.ones((24, 3)), order=24)
+
+
+def test_plp_trajectory_frames_loudness_and_the_encoder_block():
+    rng = np.random.default_rng(5)
+    w = _tone_word(rng)
+    m = mfcc_trajectory(w, 16000, 8, n_mels=24)
+    p = plp_trajectory(w, 16000, 8, order=5, n_mels=24)
+    assert p.shape == m.shape and np.all(np.isfinite(p))  # the same frames as the MFCCs
+    assert np.allclose(plp_trajectory(0.1 * w, 16000, 8, order=5, n_mels=24), p, atol=1e-3)
+    s = plp_trajectory(np.zeros(4000, dtype=np.float32), 8000)
+    assert s.shape[0] >= 10 and np.all(np.isfinite(s))
+    sounds = [Sound(_tone_word(np.random.default_rng(i)), 16000, "a") for i in range(4)]
+    plain = SpeechEncoder(k=2, n_mfcc=8, n_mels=24, normalise="environment", energy_weight=0.5).fit(sounds)
+    both = SpeechEncoder(k=2, n_mfcc=8, n_mels=24, normalise="environment", energy_weight=0.5,
+                         plp_order=5).fit(sounds)
+    a, b = plain.trajectory(sounds[0]), both.trajectory(sounds[0])
+    assert b.shape == (a.shape[0], 17)  # 8 MFCC, 8 PLP, the energy contour last
+    assert np.allclose(b[:, :8], a[:, :8]) and np.allclose(b[:, -1], a[:, -1])
+    utt = SpeechEncoder(k=2, n_mfcc=8, n_mels=24, plp_order=5).fit(sounds).trajectory(sounds[0])
+    assert utt.shape[1] == 16 and np.allclose(utt[:, 8:].mean(axis=0), 0.0, atol=1e-9)

@@ -1,4 +1,4 @@
-"""MFCC trajectories of sound waves.
+"""MFCC and PLP trajectories of sound waves.
 
 Every wave, whatever its sample rate, is resampled to one common rate
 (:data:`COMMON_RATE`, 16 kHz) and analysed with the same mel filter bank,
@@ -20,6 +20,12 @@ speech 0.95 with CMVN, 0.84 with mean normalisation only, 0.75 with none;
 FSDD held-out speakers 0.63 with CMVN, 0.44 mean only, 0.77 none. The
 synthesizer is the default source, so CMVN is the default; see
 docs/speech.md for the open FSDD gap.
+
+:func:`plp_trajectory` gives, frame for frame, the cepstra of a low-order
+all-pole model of the same mel band powers (perceptual linear prediction,
+Hermansky 1990) after subtracting the utterance's noise floor: the
+recorded-speech encoder appends them to the MFCCs
+(:class:`~imitlang.speech.prototypes.SpeechEncoder` ``plp_order``).
 
 Silence is a sound like any other: an empty, very short, all-zero or
 near-zero wave gives a valid trajectory of at least :data:`MIN_FRAMES` frames
@@ -114,9 +120,53 @@ def _trim_frames(log_energy, top_db):
     return int(keep[0]), int(keep[-1]) + 1
 
 
+def band_powers(wave, sample_rate, n_mels=N_MELS):
+    """Frame powers and mel band powers of a wave: the analysis that
+    :func:`mfcc_trajectory` and :func:`plp_trajectory` share.
+
+    Parameters
+    ----------
+    wave : array-like, shape (n_samples,)
+    sample_rate : int
+    n_mels : int, default :data:`N_MELS`
+
+    Returns
+    -------
+    power : array, shape (n_fft // 2 + 1, n_frames)
+        STFT power at :data:`COMMON_RATE`.
+    mel : array, shape (n_mels, n_frames)
+        Mel band powers over 20 Hz-:data:`FMAX`.
+    """
+    w = resample(wave, sample_rate)
+    min_len = N_FFT + (MIN_FRAMES - 1) * HOP
+    if w.size < min_len:
+        w = np.concatenate([w, np.zeros(min_len - w.size, dtype=np.float32)])
+    import librosa
+
+    power = np.abs(librosa.stft(w, n_fft=N_FFT, hop_length=HOP, center=False)) ** 2
+    mel = librosa.feature.melspectrogram(S=power, sr=COMMON_RATE, n_mels=int(n_mels),
+                                         fmin=20.0, fmax=FMAX)
+    return power, mel
+
+
+def _trimmed_frames(power, top_db):
+    """Frames [start, stop) kept by trimming: within ``top_db`` of the loudest frame,
+    at least :data:`MIN_FRAMES`; a silent wave is kept whole."""
+    n_frames = power.shape[1]
+    frame_rms = np.sqrt(power.sum(axis=0) / (N_FFT * N_FFT / 2.0))
+    if frame_rms.max() <= SILENCE_RMS:
+        return 0, n_frames
+    start, stop = _trim_frames(10.0 * np.log10(power.sum(axis=0) + 1e-20), top_db)
+    if stop - start < MIN_FRAMES:
+        mid = (start + stop) // 2
+        start = max(0, min(mid - MIN_FRAMES // 2, n_frames - MIN_FRAMES))
+        stop = start + MIN_FRAMES
+    return start, stop
+
+
 def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
                     mean_normalise=True, variance_normalise=True, trim=True, top_db=30.0,
-                    n_mels=N_MELS, compression="log", relative_energy=False):
+                    n_mels=N_MELS, compression="log", relative_energy=False, bands=None):
     """MFCC trajectory of a sound wave.
 
     Parameters
@@ -158,6 +208,9 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
         relative to the loudest frame, the energy contour: loudness-invariant,
         unlike c0 itself.
         Mean/variance normalisation, when asked, applies to it too.
+    bands : tuple (power, mel), optional
+        ``band_powers(wave, sample_rate, n_mels)``, when already computed
+        (one analysis for the MFCC and the PLP features of a sound).
 
     Returns
     -------
@@ -174,15 +227,9 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
     if not (isinstance(compression, str) and compression == "log"):
         if isinstance(compression, str) or not 0 < float(compression) <= 1:
             raise ValueError(f"compression must be 'log' or an exponent in (0, 1], got {compression!r}")
-    w = resample(wave, sample_rate)
-    min_len = N_FFT + (MIN_FRAMES - 1) * HOP
-    if w.size < min_len:
-        w = np.concatenate([w, np.zeros(min_len - w.size, dtype=np.float32)])
     import librosa
 
-    power = np.abs(librosa.stft(w, n_fft=N_FFT, hop_length=HOP, center=False)) ** 2
-    mel = librosa.feature.melspectrogram(S=power, sr=COMMON_RATE, n_mels=int(n_mels),
-                                         fmin=20.0, fmax=FMAX)
+    power, mel = band_powers(wave, sample_rate, n_mels) if bands is None else bands
     if isinstance(compression, str):
         compressed = librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None)
     else:
@@ -190,14 +237,8 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
     n_total = int(n_mfcc) + (1 if drop_c0 else 0)
     cc = librosa.feature.mfcc(S=compressed, n_mfcc=n_total).T  # (n_frames, n_total)
     if trim:
-        frame_rms = np.sqrt(power.sum(axis=0) / (N_FFT * N_FFT / 2.0))
-        if frame_rms.max() > SILENCE_RMS:
-            start, stop = _trim_frames(10.0 * np.log10(power.sum(axis=0) + 1e-20), top_db)
-            if stop - start < MIN_FRAMES:
-                mid = (start + stop) // 2
-                start = max(0, min(mid - MIN_FRAMES // 2, cc.shape[0] - MIN_FRAMES))
-                stop = start + MIN_FRAMES
-            cc = cc[start:stop]
+        start, stop = _trimmed_frames(power, top_db)
+        cc = cc[start:stop]
     if relative_energy:
         energy = cc[:, :1] - cc[:, :1].max()  # c0 is the first column whether dropped or not
     if drop_c0:
@@ -210,3 +251,115 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
         std = cc.std(axis=0, keepdims=True)
         cc = np.where(std > 1e-8, cc / np.maximum(std, 1e-8), 0.0)
     return np.ascontiguousarray(cc, dtype=np.float64)
+
+
+def subtract_noise(band_power, quantile=20.0, over_subtraction=0.7, floor=0.05):
+    """Spectral subtraction of an utterance's own noise floor (Boll 1979; Berouti et al. 1979).
+
+    The noise of each band is its ``quantile``-th percentile over the
+    utterance's frames; ``over_subtraction`` times it is subtracted, and no
+    band power goes below ``floor`` times its value before.
+
+    Parameters
+    ----------
+    band_power : array, shape (n_bands, n_frames)
+    quantile : float, default 20
+        Percentile (0-100) taken as the band's noise.
+    over_subtraction : float, default 0.7
+    floor : float, default 0.05
+        Spectral floor, a fraction of the band power, in (0, 1].
+
+    Returns
+    -------
+    band_power : array, shape (n_bands, n_frames)
+    """
+    p = np.asarray(band_power, dtype=np.float64)
+    noise = np.percentile(p, quantile, axis=1, keepdims=True)
+    return np.maximum(p - over_subtraction * noise, floor * p)
+
+
+def plp_cepstra(band_power, order=5, n_ceps=8):
+    """Cepstra of a low-order all-pole model of the auditory spectrum (PLP, Hermansky 1990).
+
+    Each frame's band powers are compressed by the cube root (intensity to
+    loudness), their inverse DFT is the autocorrelation of that auditory
+    spectrum, Levinson-Durbin fits an all-pole model ``1 / A(z)`` of
+    ``order`` poles, and the cepstrum of ``1 / A(z)`` follows by the usual
+    recursion ``c_m = -a_m - sum_{k<m} (k / m) c_k a_{m-k}`` (gain left out,
+    so loudness does not matter). A low order keeps the first formants and
+    smooths away the speaker-specific detail (Hermansky's argument for
+    5th-order PLP in speaker-independent recognition). Equal-loudness
+    pre-emphasis is left out: the bands are the mel bands below :data:`FMAX`.
+
+    Parameters
+    ----------
+    band_power : array, shape (n_bands, n_frames)
+        Mel band powers, > 0.
+    order : int, default 5
+        Poles of the all-pole model, < n_bands.
+    n_ceps : int, default 8
+        Cepstral coefficients returned (c1..c_n_ceps).
+
+    Returns
+    -------
+    cepstra : array, shape (n_frames, n_ceps)
+    """
+    p = np.asarray(band_power, dtype=np.float64)
+    order, n_ceps = int(order), int(n_ceps)
+    if not 1 <= order < p.shape[0]:
+        raise ValueError(f"order must be between 1 and n_bands - 1 ({p.shape[0] - 1}), got {order}")
+    if n_ceps < 1:
+        raise ValueError(f"n_ceps must be >= 1, got {n_ceps}")
+    auditory = np.cbrt(np.maximum(p, 0.0) + 1e-10)
+    even = np.concatenate([auditory, auditory[-2:0:-1]], axis=0)
+    r = np.fft.ifft(even, axis=0).real[:order + 1].T  # (n_frames, order + 1)
+    # Levinson-Durbin, all frames at once: a[:, 0] = 1, A(z) = sum_j a_j z^-j
+    n_frames = r.shape[0]
+    a = np.zeros((n_frames, order + 1))
+    a[:, 0] = 1.0
+    err = r[:, 0].copy()
+    for i in range(1, order + 1):
+        acc = r[:, i] + (a[:, 1:i] * r[:, i - 1:0:-1]).sum(axis=1)
+        k = -acc / np.maximum(err, 1e-300)
+        a[:, 1:i] = a[:, 1:i] + k[:, None] * a[:, i - 1:0:-1]
+        a[:, i] = k
+        err = err * (1.0 - k * k)
+    c = np.zeros((n_frames, n_ceps + 1))
+    for m in range(1, n_ceps + 1):
+        acc = -a[:, m] if m <= order else np.zeros(n_frames)
+        for j in range(max(1, m - order), m):
+            acc = acc - (j / m) * c[:, j] * a[:, m - j]
+        c[:, m] = acc
+    return c[:, 1:]
+
+
+def plp_trajectory(wave, sample_rate, n_ceps=8, *, order=5, n_mels=24, noise_subtraction=True,
+                   trim=True, top_db=30.0, bands=None):
+    """PLP cepstra trajectory of a sound wave, frame for frame with :func:`mfcc_trajectory`.
+
+    Parameters
+    ----------
+    wave : array-like, shape (n_samples,)
+    sample_rate : int
+    n_ceps : int, default 8
+    order : int, default 5
+        All-pole model order (:func:`plp_cepstra`).
+    n_mels : int, default 24
+    noise_subtraction : bool, default True
+        Remove the utterance's noise floor first (:func:`subtract_noise`).
+    trim, top_db, bands
+        As :func:`mfcc_trajectory` (the same frames are kept).
+
+    Returns
+    -------
+    trajectory : array, shape (n_frames, n_ceps), float64
+        Not normalised.
+    """
+    power, mel = band_powers(wave, sample_rate, n_mels) if bands is None else bands
+    if noise_subtraction:
+        mel = subtract_noise(mel + 1e-10)
+    cc = plp_cepstra(mel, order, n_ceps)
+    if trim:
+        start, stop = _trimmed_frames(power, top_db)
+        cc = cc[start:stop]
+    return np.ascontiguousarray(cc)

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dtw import dtw_barycenter, dtw_to_many, pairwise_dtw
-from .mfcc import mfcc_trajectory
+from .mfcc import band_powers, mfcc_trajectory, plp_trajectory
 
 
 def _check_distances(distances, k):
@@ -326,6 +326,17 @@ class SpeechEncoder:
         clustering (16 seeds x 300 utterances): 0.960 without, 0.963 / 0.965
         / 0.964 / 0.964 with weights 0.3 / 0.5 / 0.7 / 1.0. 0 (default)
         keeps the plain c1.. cepstra. Not used by the clustering features.
+    plp_order : int, default 0
+        When > 0, each encoding frame also gets ``n_mfcc`` PLP cepstra
+        (:func:`~imitlang.speech.mfcc.plp_trajectory`: the utterance's noise
+        floor subtracted, cube-root loudness, an all-pole model of this
+        order), normalised like the MFCCs, between them and the energy
+        contour: one DTW alignment over both. The low-order all-pole model
+        keeps the formant pattern and smooths away speaker detail; the noise
+        subtraction evens out recordings with a high noise floor (FSDD's
+        "nicolas", 16 dB from his loudest frame to his quietest, against
+        22-37 dB for the others). 0 (default) keeps the MFCCs alone.
+        Measured on FSDD in docs/speech.md ("PLP features").
 
     Attributes (after ``fit``)
     --------------------------
@@ -360,10 +371,13 @@ class SpeechEncoder:
     cluster_features: str = "same"
     cluster_power: float = 0.2
     energy_weight: float = 0.0
+    plp_order: int = 0
 
     def __post_init__(self):
         if not float(self.energy_weight) >= 0:
             raise ValueError(f"energy_weight must be >= 0, got {self.energy_weight}")
+        if not 0 <= int(self.plp_order) < int(self.n_mels):
+            raise ValueError(f"plp_order must be 0 (no PLP features) or between 1 and n_mels - 1, got {self.plp_order}")
         if self.cluster_features not in ("same", "power"):
             raise ValueError(f"cluster_features must be 'same' or 'power', got {self.cluster_features!r}")
         if not 0 < float(self.cluster_power) <= 1:
@@ -382,10 +396,19 @@ class SpeechEncoder:
             raise ValueError(f"k must be >= 1, got {self.k}")
 
     def _raw_trajectory(self, sound):
+        """Encoding frames: c1..c_n_mfcc, then the PLP cepstra (``plp_order > 0``), then the
+        energy contour (``energy_weight > 0``); shape (n_frames, n_dims)."""
         per_utterance = self.normalise == "utterance"
+        bands = band_powers(sound.wave, sound.sample_rate, self.n_mels)
         x = mfcc_trajectory(sound.wave, sound.sample_rate, self.n_mfcc, n_mels=self.n_mels,
                             mean_normalise=per_utterance, variance_normalise=per_utterance,
-                            relative_energy=float(self.energy_weight) > 0)
+                            relative_energy=float(self.energy_weight) > 0, bands=bands)
+        if int(self.plp_order) > 0:
+            plp = plp_trajectory(sound.wave, sound.sample_rate, self.n_mfcc, order=int(self.plp_order),
+                                 n_mels=self.n_mels, bands=bands)
+            if per_utterance:
+                plp = (plp - plp.mean(axis=0)) / np.maximum(plp.std(axis=0), 1e-8)
+            x = np.hstack([x[:, :self.n_mfcc], plp, x[:, self.n_mfcc:]])  # the energy column stays last
         if per_utterance and float(self.energy_weight) > 0:
             x[:, -1] *= float(self.energy_weight)
         return x

@@ -272,7 +272,7 @@ class WavDirectorySource(SpeechSource):
     """
 
     encoder_options = {"n_mfcc": 8, "n_mels": 24, "normalise": "environment", "cluster_features": "power",
-                       "cluster_power": 0.1, "energy_weight": 0.5}
+                       "cluster_power": 0.1, "energy_weight": 0.5, "plp_order": 5}
     """Recorded speech: 8 MFCC over 24 mel bands, environment-level standardisation
     (FSDD held-out speakers 0.80 against 0.63 with per-utterance CMVN, 8 seeds);
     the environment clustered on power-law cepstra with per-utterance CMVN
@@ -281,7 +281,9 @@ class WavDirectorySource(SpeechSource):
     0.94 against 0.89 at 0.2 (20 seeds; two speakers: 0.996 for both) and the
     learner's selection 94.9 % against 92.4 % (docs/speech.md); plus the
     relative energy contour, weight 0.5 (``energy_weight``: 0.960 -> 0.965
-    over 16 seeds; test harness seeds 0-7 0.965 -> 0.975)."""
+    over 16 seeds; test harness seeds 0-7 0.965 -> 0.975); plus 8 PLP cepstra of a
+    5-pole model on noise-subtracted bands (``plp_order``: with four FSDD speakers
+    in the environment, selection 96.7 % -> 98.2 % over 60 seeds, docs/speech.md)."""
 
     def __init__(self, path, mapping_file=None, prototype_speakers=None, utterance_speakers=None):
         self.path = Path(path)
