@@ -1,8 +1,11 @@
 """``imitlang bench``: the speeds that matter, measured and printed.
 
 - speech: encoding one utterance after warm-up (MFCC plus DTW to the k
-  prototypes), against the naive peer: a pure-Python DTW double loop on the
-  same MFCC trajectories;
+  prototypes), with the synthesizer's settings and with the recorded-speech
+  settings (MFCC and PLP cepstra, :attr:`WavDirectorySource.encoder_options`,
+  fitted on the same synthesized environment, so no recordings are needed),
+  against the naive peer: a pure-Python DTW double loop on the same MFCC
+  trajectories;
 - ILO-GMR: one control tick (N nearest samples, EM for M Gaussians, GMR);
 - grouping: the 50 steps over the paper's 20 demonstrations, with the
   policy differences.
@@ -52,6 +55,8 @@ def bench_speech(rng: np.random.Generator, repeat: int) -> dict:
     from .speech.dtw import dtw_distance
     from .speech.mfcc import mfcc_trajectory
     from .speech.pipeline import hear_experiment, make_source
+    from .speech.prototypes import SpeechEncoder
+    from .speech.sources import WavDirectorySource
 
     words = ["flower", "triangle", "point"]
     source = make_source("synthesizer")
@@ -61,11 +66,15 @@ def bench_speech(rng: np.random.Generator, repeat: int) -> dict:
     encoder.encode(sounds[0])  # warm-up: numba compilation or cache load
     it = iter(sounds)
     ours = _median_time(lambda: encoder.encode(next(it)), repeat)
+    recorded = SpeechEncoder(k=encoder.k, **WavDirectorySource.encoder_options).fit(experiment.environment, rng)
+    recorded.encode(sounds[0])
+    it = iter(sounds)
+    ours_recorded = _median_time(lambda: recorded.encode(next(it)), repeat)
     a = mfcc_trajectory(sounds[0].wave, sounds[0].sample_rate)
     b = mfcc_trajectory(sounds[1].wave, sounds[1].sample_rate)
     dtw_ours = _median_time(lambda: dtw_distance(a, b), repeat)
     dtw_peer = _median_time(lambda: python_dtw(a, b), max(3, repeat // 10))
-    return {"encode_ms": 1e3 * ours, "dtw_ms": 1e3 * dtw_ours, "dtw_python_ms": 1e3 * dtw_peer,
+    return {"encode_ms": 1e3 * ours, "encode_recorded_ms": 1e3 * ours_recorded, "dtw_ms": 1e3 * dtw_ours, "dtw_python_ms": 1e3 * dtw_peer,
             "dtw_speedup": dtw_peer / dtw_ours, "frames": (len(a), len(b))}
 
 
@@ -98,6 +107,7 @@ def run_bench(repeat: int = 100, seed: int = 0) -> dict:
     speech = bench_speech(rng, repeat)
     learner = bench_learner(rng, repeat)
     print(f"speech encode, one utterance (MFCC + DTW to k prototypes): {speech['encode_ms']:8.2f} ms")
+    print(f"  the same, recorded-speech settings (MFCC + PLP):      {speech['encode_recorded_ms']:8.2f} ms")
     print(f"DTW {speech['frames'][0]}x{speech['frames'][1]} frames, librosa (numba):       {speech['dtw_ms']:8.3f} ms")
     print(f"DTW, same, pure-Python double loop (peer):        {speech['dtw_python_ms']:8.3f} ms"
           f"   ratio {speech['dtw_speedup']:.0f}x")

@@ -1,4 +1,4 @@
-"""Speech: MFCC trajectories, DTW, k-medoid prototypes, speech sources.
+"""Speech: MFCC (and PLP) trajectories, DTW, prototypes, speech sources.
 
 Paper section II-A: sounds are MFCC trajectories; k prototypes are found by
 clustering sampled environment sounds with DTW as the distance; a sound's
@@ -26,7 +26,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
     except OSError:  # read-only home: numba falls back to its default
         pass
 
-from .mfcc import mfcc_trajectory  # noqa: E402
+from .mfcc import mfcc_trajectory, plp_trajectory  # noqa: E402
 from .dtw import dtw_distance, pairwise_dtw, dtw_to_many  # noqa: E402
 from .prototypes import (SpeechEncoder, kmedoids, similarity, softmax_similarity,  # noqa: E402
                          spectral_clusters)
@@ -35,7 +35,7 @@ from .sources import SpeechSource, SynthesizerSource, WavDirectorySource, ORDINA
 from .pipeline import SpeechExperiment, hear_experiment, make_source  # noqa: E402
 
 __all__ = [
-    "mfcc_trajectory", "dtw_distance", "pairwise_dtw", "dtw_to_many",
+    "mfcc_trajectory", "plp_trajectory", "dtw_distance", "pairwise_dtw", "dtw_to_many",
     "SpeechEncoder", "kmedoids", "spectral_clusters", "similarity", "softmax_similarity",
     "Sound", "make_silence",
     "SpeechSource", "SynthesizerSource", "WavDirectorySource", "ORDINARY_WORDS",
