@@ -66,7 +66,8 @@ def bench_speech(rng: np.random.Generator, repeat: int) -> dict:
     encoder.encode(sounds[0])  # warm-up: numba compilation or cache load
     it = iter(sounds)
     ours = _median_time(lambda: encoder.encode(next(it)), repeat)
-    recorded = SpeechEncoder(k=encoder.k, **WavDirectorySource.encoder_options).fit(experiment.environment, rng)
+    recorded = SpeechEncoder(k=encoder.k, **WavDirectorySource.encoder_options)
+    recorded.fit(experiment.environment, rng)
     recorded.encode(sounds[0])
     it = iter(sounds)
     ours_recorded = _median_time(lambda: recorded.encode(next(it)), repeat)
@@ -74,7 +75,8 @@ def bench_speech(rng: np.random.Generator, repeat: int) -> dict:
     b = mfcc_trajectory(sounds[1].wave, sounds[1].sample_rate)
     dtw_ours = _median_time(lambda: dtw_distance(a, b), repeat)
     dtw_peer = _median_time(lambda: python_dtw(a, b), max(3, repeat // 10))
-    return {"encode_ms": 1e3 * ours, "encode_recorded_ms": 1e3 * ours_recorded, "dtw_ms": 1e3 * dtw_ours, "dtw_python_ms": 1e3 * dtw_peer,
+    return {"encode_ms": 1e3 * ours, "encode_recorded_ms": 1e3 * ours_recorded,
+            "dtw_ms": 1e3 * dtw_ours, "dtw_python_ms": 1e3 * dtw_peer,
             "dtw_speedup": dtw_peer / dtw_ours, "frames": (len(a), len(b))}
 
 
