@@ -60,6 +60,29 @@ def test_audio_from_the_synthesizer(tmp_path):
         assert s["ari"] == 1.0 and s["tasks_found"] == 5  # grouping never uses speech
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("held_out", [False, True], ids=["all-speakers", "held-out-speakers"])
+def test_fsdd_digits_meet_the_learner_thresholds(tmp_path, fsdd, held_out):
+    # Issue 3's commands: real speech of four speakers, digits 1, 5, 9 as the trigger words, and
+    # the learner issue's thresholds. Measured on these seeds: 10/10 perfect, speech relevance
+    # 100 %, selection 98.5 % (all speakers) and 99.5 % (prototypes from jackson and nicolas only).
+    args = ["--seeds", "0-9", "--speech-dir", str(fsdd), "--trigger-words", "1,5,9"]
+    if held_out:
+        args += ["--prototype-speakers", "jackson,nicolas"]
+    results = _evaluate(tmp_path, *args)
+    assert results["speech"]["kind"] == "audio" and results["speech"]["source"]["kind"] == "directory"
+    seeds = results["seeds"]
+    perfect = [s for s in seeds if s["ari"] == 1.0 and s["tasks_found"] == 5]
+    assert len(perfect) >= 9  # 19 of 20 in the learner issue
+    for s in perfect:
+        assert s["framings_correct"] == 5
+    total = lambda k: sum(s[k] for s in seeds)  # noqa: E731
+    assert total("speech_relevance_correct") == total("speech_relevance_total")
+    assert total("selection_correct") >= 0.98 * total("selection_total")
+    assert total("reproduction_success") >= 0.9 * total("reproduction_total")
+    assert min(results["summary"]["reproduction_rate_per_task"].values()) >= 0.9  # every task included
+
+
 def test_a_trigger_word_missing_from_the_speech_dir_lists_the_words_there(tmp_path, capsys):
     import numpy as np
     import soundfile

@@ -2,7 +2,6 @@
 
 import functools
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,8 +9,6 @@ import pytest
 from imitlang.speech import (SynthesizerSource, WavDirectorySource, hear_experiment,
                              make_source)
 
-FSDD = (Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "fsdd" / "recordings").resolve()
-needs_fsdd = pytest.mark.skipif(not FSDD.is_dir(), reason=f"FSDD recordings not found at {FSDD}")
 
 SYNTH_WORDS = ["flower", "triangle", "point"]
 
@@ -192,9 +189,8 @@ def test_directory_mapping_file_and_exhaustion(tmp_path):
     assert WavDirectorySource(tmp_path, mapping_file=tmp_path / "map.json").words() == ["a"]
 
 
-@needs_fsdd
-def test_fsdd_parsing_and_no_reuse():
-    src = WavDirectorySource(FSDD, prototype_speakers=["jackson", "nicolas"])
+def test_fsdd_parsing_and_no_reuse(fsdd):
+    src = WavDirectorySource(fsdd, prototype_speakers=["jackson", "nicolas"])
     assert src.words() == [str(d) for d in range(10)]
     assert src.speakers() == ["jackson", "nicolas", "theo", "yweweler"]
     assert src.utterance_speakers == ["theo", "yweweler"]
@@ -212,15 +208,14 @@ def test_fsdd_parsing_and_no_reuse():
     assert src.description()["kind"] == "directory"
 
 
-@needs_fsdd
-def test_fsdd_held_out_speakers_identify_words():
+def test_fsdd_held_out_speakers_identify_words(fsdd):
     # measured 0.973 (0.987, 0.960, 0.973) on these seeds, 0.975 over seeds 0-7,
     # with the environment clustered on power-law cepstra and the relative
     # energy contour in the encoding features (docs/speech.md)
     rates = []
     for seed in range(3):
         rng = np.random.default_rng(seed)
-        src = WavDirectorySource(FSDD, prototype_speakers=["jackson", "nicolas"])
+        src = WavDirectorySource(fsdd, prototype_speakers=["jackson", "nicolas"])
         exp = hear_experiment(src, ["1", None, "5", "9"], rng=rng, trigger_words=["1", "5", "9"])
         assert all(s.speaker in ("theo", "yweweler") for s in exp.demo_sounds)
         # no two trigger words on one prototype (measured: none in 16 seeds)
