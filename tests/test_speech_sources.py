@@ -209,9 +209,10 @@ def test_fsdd_parsing_and_no_reuse(fsdd):
 
 
 def test_fsdd_held_out_speakers_identify_words(fsdd):
-    # measured 0.973 (0.987, 0.960, 0.973) on these seeds, 0.975 over seeds 0-7,
+    # measured 0.969 (1.0, 0.960, 0.947) on these seeds, 0.972 over seeds 0-7,
     # with the environment clustered on power-law cepstra and the relative
-    # energy contour in the encoding features (docs/speech.md)
+    # energy contour and PLP cepstra in the encoding features (docs/speech.md;
+    # 0.973 and 0.975 without the PLP cepstra)
     rates = []
     for seed in range(3):
         rng = np.random.default_rng(seed)
