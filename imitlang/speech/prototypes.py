@@ -335,7 +335,7 @@ class SpeechEncoder:
         keeps the formant pattern and smooths away speaker detail; the noise
         subtraction evens out recordings with a high noise floor (FSDD's
         "nicolas", 16 dB from his loudest frame to his quietest, against
-        22-37 dB for the others). 0 (default) keeps the MFCCs alone.
+        20-38 dB for the others). 0 (default) keeps the MFCCs alone.
         Measured on FSDD in docs/speech.md ("PLP features").
 
     Attributes (after ``fit``)
@@ -419,7 +419,9 @@ class SpeechEncoder:
                                compression=float(self.cluster_power))
 
     def trajectory(self, sound):
-        """MFCC trajectory (n_frames, n_mfcc) of a :class:`~imitlang.speech.sources.Sound`.
+        """Encoding trajectory of a :class:`~imitlang.speech.sources.Sound`, shape (n_frames, n_dims):
+        ``n_mfcc`` MFCCs, ``n_mfcc`` PLP cepstra when ``plp_order > 0``, the energy contour when
+        ``energy_weight > 0``.
 
         With ``normalise="environment"`` each coefficient is standardised by
         the mean and standard deviation over all frames of the fitted

@@ -283,7 +283,8 @@ class WavDirectorySource(SpeechSource):
     relative energy contour, weight 0.5 (``energy_weight``: 0.960 -> 0.965
     over 16 seeds; test harness seeds 0-7 0.965 -> 0.975); plus 8 PLP cepstra of a
     5-pole model on noise-subtracted bands (``plp_order``: with four FSDD speakers
-    in the environment, selection 96.7 % -> 98.2 % over 60 seeds, docs/speech.md)."""
+    in the environment, the learner's selection 96.0 % -> 98.5 % on seeds 0-9 and
+    96.7 % -> 97.9 % over seeds 0-59, docs/speech.md)."""
 
     def __init__(self, path, mapping_file=None, prototype_speakers=None, utterance_speakers=None):
         self.path = Path(path)
