@@ -245,6 +245,12 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
         cc = cc[:, 1:]
     if relative_energy:
         cc = np.hstack([cc, energy])
+    return _normalise(cc, mean_normalise, variance_normalise)
+
+
+def _normalise(cc, mean_normalise, variance_normalise):
+    """Per-utterance mean and variance normalisation of a (n_frames, n_dims) trajectory
+    (constant columns are left at 0), as float64."""
     if mean_normalise:
         cc = cc - cc.mean(axis=0, keepdims=True)
     if variance_normalise:
@@ -334,7 +340,7 @@ def plp_cepstra(band_power, order=5, n_ceps=8):
 
 
 def plp_trajectory(wave, sample_rate, n_ceps=8, *, order=5, n_mels=24, noise_subtraction=True,
-                   trim=True, top_db=30.0, bands=None):
+                   mean_normalise=False, variance_normalise=False, trim=True, top_db=30.0, bands=None):
     """PLP cepstra trajectory of a sound wave, frame for frame with :func:`mfcc_trajectory`.
 
     Parameters
@@ -346,20 +352,21 @@ def plp_trajectory(wave, sample_rate, n_ceps=8, *, order=5, n_mels=24, noise_sub
         All-pole model order (:func:`plp_cepstra`).
     n_mels : int, default 24
     noise_subtraction : bool, default True
-        Remove the utterance's noise floor first (:func:`subtract_noise`).
+        Remove the utterance's noise floor first (:func:`subtract_noise`,
+        estimated over the whole wave, before trimming).
+    mean_normalise, variance_normalise : bool, default False
+        Per-utterance CMVN, as :func:`mfcc_trajectory`.
     trim, top_db, bands
         As :func:`mfcc_trajectory` (the same frames are kept).
 
     Returns
     -------
     trajectory : array, shape (n_frames, n_ceps), float64
-        Not normalised.
     """
     power, mel = band_powers(wave, sample_rate, n_mels) if bands is None else bands
     if noise_subtraction:
         mel = subtract_noise(mel + 1e-10)
-    cc = plp_cepstra(mel, order, n_ceps)
     if trim:
         start, stop = _trimmed_frames(power, top_db)
-        cc = cc[start:stop]
-    return np.ascontiguousarray(cc)
+        mel = mel[:, start:stop]  # the cepstra are frame by frame: only the kept frames are modelled
+    return _normalise(plp_cepstra(mel, order, n_ceps), mean_normalise, variance_normalise)

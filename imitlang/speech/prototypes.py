@@ -405,9 +405,8 @@ class SpeechEncoder:
                             relative_energy=float(self.energy_weight) > 0, bands=bands)
         if int(self.plp_order) > 0:
             plp = plp_trajectory(sound.wave, sound.sample_rate, self.n_mfcc, order=int(self.plp_order),
-                                 n_mels=self.n_mels, bands=bands)
-            if per_utterance:
-                plp = (plp - plp.mean(axis=0)) / np.maximum(plp.std(axis=0), 1e-8)
+                                 n_mels=self.n_mels, mean_normalise=per_utterance,
+                                 variance_normalise=per_utterance, bands=bands)
             x = np.hstack([x[:, :self.n_mfcc], plp, x[:, self.n_mfcc:]])  # the energy column stays last
         if per_utterance and float(self.energy_weight) > 0:
             x[:, -1] *= float(self.energy_weight)

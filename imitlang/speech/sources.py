@@ -115,6 +115,14 @@ class SpeechSource:
         triggers = set(trigger_words)
         return [w for w in self.words() if w not in triggers]
 
+    def _other_words_or_raise(self, trigger_words):
+        """:meth:`other_words`, refused (ValueError naming the words present) when there are none."""
+        others = self.other_words(trigger_words)
+        if not others:
+            raise ValueError(f"no word other than the trigger words {list(trigger_words)} "
+                             f"in this source (words present: {self.words()})")
+        return others
+
     def random_other_word(self, trigger_words, rng):
         """A random word different from the trigger words.
 
@@ -123,10 +131,7 @@ class SpeechSource:
         ValueError
             If every word of the source is a trigger word.
         """
-        others = self.other_words(trigger_words)
-        if not others:
-            raise ValueError(f"no word other than the trigger words {list(trigger_words)} "
-                             f"in this source (words present: {self.words()})")
+        others = self._other_words_or_raise(trigger_words)
         return others[int(rng.integers(len(others)))]
 
     def random_other_words(self, trigger_words, n, rng):
@@ -148,12 +153,9 @@ class SpeechSource:
             If every word of the source is a trigger word (and n > 0).
         """
         n = int(n)
-        others = self.other_words(trigger_words)
         if n <= 0:
             return []
-        if not others:
-            raise ValueError(f"no word other than the trigger words {list(trigger_words)} "
-                             f"in this source (words present: {self.words()})")
+        others = self._other_words_or_raise(trigger_words)
         pool = np.concatenate([rng.permutation(len(others)) for _ in range(int(np.ceil(n / len(others))))])
         return [others[i] for i in pool[:n]]
 
