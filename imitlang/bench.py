@@ -52,22 +52,23 @@ def _median_time(fn, repeat: int) -> float:
 
 
 def bench_speech(rng: np.random.Generator, repeat: int) -> dict:
+    from .hearing import AudioHearing
     from .speech.dtw import dtw_distance
     from .speech.mfcc import mfcc_trajectory
-    from .speech.pipeline import hear_experiment, make_source
     from .speech.prototypes import SpeechEncoder
-    from .speech.sources import WavDirectorySource
+    from .speech.sources import WavDirectorySource, make_source
 
     words = ["flower", "triangle", "point"]
     source = make_source("synthesizer")
-    experiment = hear_experiment(source, [], rng=rng, trigger_words=words)
+    hearing = AudioHearing(source, words)
+    hearing.hear_demonstrations([], rng)
     sounds = [source.utterance(words[i % 3], rng) for i in range(repeat)]
-    encoder = experiment.encoder
+    encoder = hearing.encoder
     encoder.encode(sounds[0])  # warm-up: numba compilation or cache load
     it = iter(sounds)
     ours = _median_time(lambda: encoder.encode(next(it)), repeat)
     recorded = SpeechEncoder(k=encoder.k, **WavDirectorySource.encoder_options)
-    recorded.fit(experiment.environment, rng)
+    recorded.fit(hearing.environment, rng)
     recorded.encode(sounds[0])
     it = iter(sounds)
     ours_recorded = _median_time(lambda: recorded.encode(next(it)), repeat)
@@ -81,11 +82,12 @@ def bench_speech(rng: np.random.Generator, repeat: int) -> dict:
 
 
 def bench_learner(rng: np.random.Generator, repeat: int) -> dict:
-    from .experiment import SeedStreams, make_demonstrations
+    from .dataset import make_demonstrations
     from .grouping import group
+    from .hearing import OracleHearing
     from .learner import Learner, learner_config
-    from .oracle import OracleHearing
     from .scenario import load_scenario
+    from .seeds import SeedStreams
 
     scenario = load_scenario("paper2010")
     demos, _ = make_demonstrations(scenario, OracleHearing(scenario.trigger_words), SeedStreams.from_seed(0))
@@ -99,7 +101,7 @@ def bench_learner(rng: np.random.Generator, repeat: int) -> dict:
     states = [(policy.hand[i], np.zeros(2), demos[learner.tasks[0].members[0]].object_position)
               for i in rng.integers(len(policy.hand), size=repeat)]
     it = iter(states)
-    tick = _median_time(lambda: policy.predict(*next(it)), repeat)
+    tick = _median_time(lambda: policy.step(*next(it)), repeat)
     return {"grouping_s": grouping, "ilogmr_tick_ms": 1e3 * tick}
 
 

@@ -44,8 +44,8 @@ class Demonstration:
 
     Parameters
     ----------
-    hand : array, shape (n_samples, 2)
-        Absolute hand positions in time order.
+    positions : array, shape (n_samples + 1, 2)
+        Every absolute hand position, in time order, as captured.
     object_position : array, shape (2,)
     speech : array, shape (n_speech,)
         Static speech vector of the sound heard during the demonstration.
@@ -54,43 +54,42 @@ class Demonstration:
 
     Attributes
     ----------
-    positions : array, shape (n_samples + 1, 2)
-        Every hand position as given.
     hand : array, shape (n_samples, 2)
-        Positions of the samples: all but the last, which has no next
-        displacement.
+        Hand positions of the samples: every position but the last, which has
+        no next displacement.
     velocity : array, shape (n_samples, 2)
     outputs : array, shape (n_samples, 3)
+        Policy outputs (:func:`imitlang.policy.policy_outputs`).
     """
 
-    hand: np.ndarray
+    positions: np.ndarray
     object_position: np.ndarray
     speech: np.ndarray
     id: str = ""
-    positions: np.ndarray = field(init=False, repr=False)
+    hand: np.ndarray = field(init=False, repr=False)
     velocity: np.ndarray = field(init=False, repr=False)
     outputs: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        hand = np.asarray(self.hand, dtype=float)
+        positions = np.asarray(self.positions, dtype=float)
         obj = np.asarray(self.object_position, dtype=float)
         speech = np.asarray(self.speech, dtype=float)
-        if hand.ndim != 2 or hand.shape[1] != 2 or len(hand) < 3:
-            raise ValueError(f"demonstration {self.id!r}: hand must have shape (n_samples >= 3, 2), got {hand.shape}")
+        if positions.ndim != 2 or positions.shape[1] != 2 or len(positions) < 3:
+            raise ValueError(
+                f"demonstration {self.id!r}: positions must have shape (n >= 3, 2), got {positions.shape}")
         if obj.shape != (2,):
             raise ValueError(f"demonstration {self.id!r}: object_position must have shape (2,), got {obj.shape}")
         if speech.ndim != 1 or len(speech) == 0:
             raise ValueError(f"demonstration {self.id!r}: speech must have shape (n_speech,), got {speech.shape}")
-        for name, arr in (("hand", hand), ("object_position", obj), ("speech", speech)):
+        for name, arr in (("positions", positions), ("object_position", obj), ("speech", speech)):
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"demonstration {self.id!r}: {name} contains NaN or infinity")
-        object.__setattr__(self, "positions", hand)
-        object.__setattr__(self, "hand", hand[:-1])
+        object.__setattr__(self, "positions", positions)
+        object.__setattr__(self, "hand", positions[:-1])
         object.__setattr__(self, "object_position", obj)
         object.__setattr__(self, "speech", speech)
-        # Samples are all but the last position: the last has no next displacement.
-        object.__setattr__(self, "velocity", hand_velocity(hand)[:-1])
-        object.__setattr__(self, "outputs", policy_outputs(hand))
+        object.__setattr__(self, "velocity", hand_velocity(positions)[:-1])
+        object.__setattr__(self, "outputs", policy_outputs(positions))
 
     @property
     def n_samples(self) -> int:

@@ -4,7 +4,16 @@ ILO-GMR (paper II-E) fits a small mixture (M = 2) to the N = 30 samples
 nearest the current state at every control tick, so EM here is short and
 robust rather than general: full covariances, a relative ridge on every
 covariance so that 30 points in 7 or 9 dimensions never give a singular
-matrix, and a deterministic start from a passed ``numpy.random.Generator``.
+matrix, a k-means++ start drawn from a passed ``numpy.random.Generator``
+(each sample then belongs to its nearest start), and at most 30 iterations.
+
+References
+----------
+.. [1] Dempster, A. P., Laird, N. M., Rubin, D. B. (1977). Maximum likelihood
+   from incomplete data via the EM algorithm. Journal of the Royal
+   Statistical Society B 39(1).
+.. [2] Arthur, D., Vassilvitskii, S. (2007). k-means++: the advantages of
+   careful seeding. SODA.
 """
 
 from __future__ import annotations

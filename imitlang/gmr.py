@@ -3,6 +3,14 @@
 Given a mixture over the joint ``[x, v]`` (inputs first, outputs last), the
 best guess of ``v`` at ``x_q`` is the responsibility-weighted sum of each
 component's linear regression.
+
+References
+----------
+.. [1] Calinon, S., Guenter, F., Billard, A. (2007). On learning,
+   representing and generalizing a task in a humanoid robot. IEEE
+   Transactions on Systems, Man and Cybernetics, Part B 37(2).
+.. [2] Ghahramani, Z., Jordan, M. I. (1994). Supervised learning from
+   incomplete data via an EM approach. NIPS 6.
 """
 
 from __future__ import annotations

@@ -15,9 +15,16 @@ most alike (:func:`task_framings`).
 Everything here is a pure function of arrays except :func:`group`, which
 runs the steps and calls an observer with the full state after each one.
 Multiplicative updates are carried out in log space; they are the same
-products as the printed sequential updates, without underflow.
-Departures of the ``default`` variant from the printed text are listed, with
-their evidence, in ``docs/algorithm.md``.
+products as the printed sequential updates, without underflow. The
+candidate tasks are the columns of the membership matrix; the tasks found
+are the columns that hold some demonstration (:func:`tasks_of`).
+Readings of the text and departures of the ``default`` variant are listed,
+with their evidence, in ``docs/algorithm.md``.
+
+References
+----------
+.. [1] Cederborg, T., Oudeyer, P.-Y. (2010). Imitation learning of motor
+   primitives and language bootstrapping in robots. IEEE/RSJ IROS.
 """
 
 from __future__ import annotations
@@ -82,7 +89,9 @@ class GroupingConfig:
         than to any settled task become one task (:func:`join_fragments`;
         False as printed).
     steps, floor, mix : int, float, float
-        50 steps, the floor 0.0001 and the 0.5 mixing of II-C.
+        50 steps, the floor 0.0001 and the 0.5 mixing of II-C. The floor is
+        applied at every renormalisation ("as soon as all the values m_it are
+        changed the probabilities ... are re-normalized"): five per step.
     """
 
     framings: tuple[Framing, ...] = FRAMINGS
@@ -128,15 +137,11 @@ class GroupingResult:
     Attributes
     ----------
     memberships : array, shape (n_demos, n_candidates)
-    tasks : array of int, shape (n_tasks,)
-        Candidate columns that are some demonstration's most probable
-        candidate. Once the grouping has settled these are the columns with
-        a member of ``m > 0.5`` (paper, fig. 2); a demonstration that has
-        joined no task (no membership above 0.5) keeps its most probable
-        candidate as a task of its own rather than being added to another
-        task's data.
+    columns : array of int, shape (n_tasks,)
+        The candidate column of each task found (:func:`tasks_of`, and
+        :func:`join_fragments` when the config asks for it).
     labels : array of int, shape (n_demos,)
-        Index into ``tasks`` of each demonstration's most probable task.
+        Index into ``columns`` of each demonstration's task.
     framings : array of int, shape (n_tasks,)
         Index into the config's framings of each task's framing.
     differences : array, shape (n_demos, n_demos, n_framings)
@@ -145,7 +150,7 @@ class GroupingResult:
     """
 
     memberships: np.ndarray
-    tasks: np.ndarray
+    columns: np.ndarray
     labels: np.ndarray
     framings: np.ndarray
     differences: np.ndarray
@@ -153,7 +158,7 @@ class GroupingResult:
 
     @property
     def n_tasks(self) -> int:
-        return len(self.tasks)
+        return len(self.columns)
 
     def certain_fraction(self, high: float = 0.95, low: float = 0.005) -> float:
         """Fraction of memberships above ``high`` or below ``low`` (paper, fig. 2)."""
@@ -435,14 +440,21 @@ def grouping_step(
     return floor_and_normalize(mixed, config.floor), tension
 
 
-def task_framings(memberships: np.ndarray, diff: np.ndarray, tasks: np.ndarray) -> np.ndarray:
+def task_framings(memberships: np.ndarray, diff: np.ndarray, columns: np.ndarray) -> np.ndarray:
     """Framing of each task: ``argmin_f sum_m sum_{n != m} diff_mnf m_mt m_nt`` (II-C).
+
+    Parameters
+    ----------
+    memberships : array, shape (n_demos, n_candidates)
+    diff : array, shape (n_demos, n_demos, n_framings)
+    columns : array of int, shape (n_tasks,)
+        The tasks' columns of ``memberships``.
 
     Returns
     -------
     framings : array of int, shape (n_tasks,)
     """
-    m = memberships[:, tasks]  # (n_demos, n_tasks)
+    m = memberships[:, columns]  # (n_demos, n_tasks)
     off = diff.copy()
     n = len(diff)
     off[np.arange(n), np.arange(n), :] = 0.0
@@ -453,10 +465,12 @@ def task_framings(memberships: np.ndarray, diff: np.ndarray, tasks: np.ndarray) 
 def tasks_of(memberships: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The tasks and each demonstration's task, from the memberships.
 
-    Each demonstration belongs to its most probable candidate; the
-    candidates that hold one are the tasks. Once the grouping has settled
-    they are the columns with a member above 0.5 (paper, fig. 2); a
-    demonstration that joined no task stays a task of its own.
+    Each demonstration belongs to its most probable candidate column; the
+    columns that hold one are the tasks. Once the grouping has settled they
+    are the columns with a member above 0.5 (paper, fig. 2). A demonstration
+    with no membership above 0.5 still goes to its most probable column:
+    into an established task when that column is one, otherwise it is a task
+    of its own (or shares one with others whose most probable column it is).
 
     Parameters
     ----------
@@ -464,24 +478,25 @@ def tasks_of(memberships: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    tasks : array of int, shape (n_tasks,)
-        Candidate columns, ascending.
+    columns : array of int, shape (n_tasks,)
+        The tasks' candidate columns, ascending.
     labels : array of int, shape (n_demos,)
-        Index into ``tasks`` of each demonstration's task.
+        Index into ``columns`` of each demonstration's task.
     """
-    tasks, labels = np.unique(np.argmax(memberships, axis=1), return_inverse=True)
-    return tasks, labels.reshape(-1)
+    columns, labels = np.unique(np.argmax(memberships, axis=1), return_inverse=True)
+    return columns, labels.reshape(-1)
 
 
 def join_fragments(
-    memberships: np.ndarray, differences: np.ndarray, tasks: np.ndarray, labels: np.ndarray
+    memberships: np.ndarray, differences: np.ndarray, columns: np.ndarray, labels: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Unsettled tasks that are closer to each other than to any settled task become one task.
 
     A task is settled when one of its members has a membership above 0.5 in
     its column (paper, fig. 2); the others are fragments of a task whose
-    demonstrations never agreed within the 50 steps (in paper2010, task a
-    when its objects lie far apart, so that the approaches differ). The
+    demonstrations never agreed within the 50 steps (for instance when the
+    objects of an object-framed task lie far apart, so that the approaches
+    from the hand's start differ). The
     distance of two groups of demonstrations is the mean policy difference
     ``diff_mnf`` over their pairs, in the framing where it is least. The two
     fragments nearest to each other are joined while they are nearer to each
@@ -495,24 +510,24 @@ def join_fragments(
     memberships : array, shape (n_demos, n_candidates)
     differences : array, shape (n_demos, n_demos, n_framings)
         ``diff_mnf``.
-    tasks : array of int, shape (n_tasks,)
+    columns : array of int, shape (n_tasks,)
     labels : array of int, shape (n_demos,)
         As returned by :func:`tasks_of`.
 
     Returns
     -------
-    tasks : array of int, shape (n_joined,)
+    columns : array of int, shape (n_joined,)
         For each task, the candidate column of its heaviest part, in the
         order of the parts' first columns.
     labels : array of int, shape (n_demos,)
-        Index into the returned ``tasks``.
+        Index into the returned ``columns``.
     """
     diff = 0.5 * (differences + differences.transpose(1, 0, 2))
-    groups = [list(np.flatnonzero(labels == t)) for t in range(len(tasks))]
-    columns = [[int(c)] for c in tasks]
-    settled = [bool(memberships[:, c].max() > 0.5) for c in tasks]
+    groups = [list(np.flatnonzero(labels == t)) for t in range(len(columns))]
+    parts = [[int(c)] for c in columns]
+    settled = [bool(memberships[:, c].max() > 0.5) for c in columns]
     if not any(settled):  # nothing to measure "nearer" against: the grouping has not settled at all
-        return np.asarray(tasks, dtype=int), np.asarray(labels, dtype=int)
+        return np.asarray(columns, dtype=int), np.asarray(labels, dtype=int)
 
     def distance(a, b):
         return float(diff[np.ix_(a, b)].mean(axis=(0, 1)).min())
@@ -532,10 +547,10 @@ def join_fragments(
             break
         _, i, j = best
         groups[i] += groups.pop(j)
-        columns[i] += columns.pop(j)
+        parts[i] += parts.pop(j)
         settled.pop(j)
     mass = memberships.sum(axis=0)
-    joined = np.array([max(cols, key=lambda c: mass[c]) for cols in columns], dtype=int)
+    joined = np.array([max(cols, key=lambda c: mass[c]) for cols in parts], dtype=int)
     new_labels = np.empty(len(labels), dtype=int)
     for t, members in enumerate(groups):
         new_labels[members] = t
@@ -577,10 +592,10 @@ def group(
         history.append(GroupingState(step, m, tension, m.sum(axis=0), preference))
         if observer is not None:
             observer(history[-1])
-    tasks, labels = tasks_of(m)
+    columns, labels = tasks_of(m)
     if config.join_fragments:
-        tasks, labels = join_fragments(m, diff, tasks, labels)
+        columns, labels = join_fragments(m, diff, columns, labels)
     # each demonstration's weight in a task: its membership in the task's column or, for a member
     # of a joined task, in its own part's column (its most probable one)
-    weights = np.stack([np.where(labels == t, m.max(axis=1), m[:, c]) for t, c in enumerate(tasks)], axis=1)
-    return GroupingResult(m, tasks, labels, task_framings(weights, diff, np.arange(len(tasks))), diff, history)
+    weights = np.stack([np.where(labels == t, m.max(axis=1), m[:, c]) for t, c in enumerate(columns)], axis=1)
+    return GroupingResult(m, columns, labels, task_framings(weights, diff, np.arange(len(columns))), diff, history)

@@ -5,6 +5,19 @@ nearest to the current state in the task's framing, fits a GMM with M
 components to them by EM, and reads the desired output off Gaussian Mixture
 Regression. Only the data of the selected task is used (II-E), which is what
 the grouping buys.
+
+:meth:`ILOGMR.step` is the one control step of a reproduction: the
+in-process experiment (:func:`imitlang.control.reproduce`) and the learner
+service both call it, once per robot state.
+
+References
+----------
+.. [1] Cederborg, T., Oudeyer, P.-Y., Ly, O. (2010). Incremental local online
+   Gaussian mixture regression for imitation learning of multiple tasks.
+   IEEE/RSJ IROS.
+.. [2] Calinon, S., Guenter, F., Billard, A. (2007). On learning,
+   representing and generalizing a task in a humanoid robot. IEEE
+   Transactions on Systems, Man and Cybernetics, Part B 37(2).
 """
 
 from __future__ import annotations
@@ -114,8 +127,15 @@ class ILOGMR:
         return task_space(self.framing, np.atleast_2d(hand), np.atleast_2d(velocity), np.asarray(object_position),
                           self.velocity_weight)[0]
 
-    def predict(self, hand: np.ndarray, velocity: np.ndarray, object_position: np.ndarray) -> LocalPrediction:
-        """Desired direction and amplitude at the current state.
+    def step(self, hand: np.ndarray, velocity: np.ndarray, object_position: np.ndarray) -> LocalPrediction:
+        """One control step: the desired direction and amplitude at the current state.
+
+        The N samples nearest the state in the task space, a GMM of M
+        components fitted to them by EM (a start drawn from ``rng``), and the
+        GMR estimate of the output. GMR is locally linear and extrapolates,
+        so the amplitude is kept within the range of the local samples' (the
+        hand at rest, a state only a demonstration's first sample has, then
+        neither stalls nor jumps).
 
         Parameters
         ----------
@@ -137,8 +157,6 @@ class ILOGMR:
             mean = self.outputs[neighbours, :2].mean(axis=0)
             norm = max(np.hypot(*mean), 1e-12)
             out[:2] = mean
-        # GMR is locally linear and extrapolates; keep the step within what the
-        # local data did, so that the hand neither stalls nor jumps.
         local_amplitude = self.outputs[neighbours, 2]
         amplitude = float(np.clip(out[2], local_amplitude.min(), local_amplitude.max()))
         return LocalPrediction(out[:2] / norm, amplitude, neighbours)

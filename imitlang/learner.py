@@ -19,7 +19,7 @@ from .demonstration import CONTEXT_CHANNELS, SPEECH_DIMS, Demonstration
 from .framing import FRAMINGS, Framing
 from .grouping import GroupingConfig, GroupingResult, GroupingState, group
 from .ilogmr import ILOGMR
-from .selection import TaskRegions, fit_task_regions, log_relevance, speech_relevance, speech_switch_fraction
+from .selection import TaskRegions, fit_task_regions, log_relevance, speech_concentration, speech_switch_fraction
 from .sharing import RegionPrior, fit_shared_regions, speech_background_regions
 
 __all__ = ["LearnerConfig", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config"]
@@ -103,7 +103,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             framing_strength=0.2,
             join_fragments=True,
         ),
-        regions="shared",  # with RegionPrior()'s measured defaults
+        regions="shared",
         speech_background=True,
     ),
 }
@@ -131,10 +131,11 @@ class LearnedTask:
     framing : Framing
     speech_relevance : float
         Fraction of other sounds that change the selection in this task's
-        scene; see :func:`imitlang.selection.speech_switch_fraction`.
+        scene (:func:`imitlang.selection.speech_switch_fraction`).
     speech_concentration : float
-        Nats; see :func:`imitlang.selection.speech_relevance`.
+        Nats (:func:`imitlang.selection.speech_concentration`), a diagnostic.
     speech_triggers : bool
+        ``speech_relevance`` above the config's ``speech_switch_threshold``.
     """
 
     index: int
@@ -206,7 +207,7 @@ class Learner:
                 contexts, result.labels, result.n_tasks, self.config.variance_floor, self.config.variance_prior,
                 self.config.predictive,
             )
-        concentration = speech_relevance(regions, SPEECH_DIMS)
+        concentration = speech_concentration(regions, SPEECH_DIMS)
         if self.config.regions == "shared" and self.config.speech_background:
             regions, relevance, triggers = speech_background_regions(
                 regions, contexts, result.labels, SPEECH_DIMS, self.config.speech_switch_threshold,
@@ -219,7 +220,7 @@ class Learner:
         self.tasks = [
             LearnedTask(
                 index=t,
-                column=int(result.tasks[t]),
+                column=int(result.columns[t]),
                 members=np.flatnonzero(result.labels == t),
                 framing=self.config.grouping.framings[result.framings[t]],
                 speech_relevance=float(relevance[t]),
@@ -230,16 +231,20 @@ class Learner:
         ]
         return result
 
-    def select(self, context: np.ndarray) -> Selection:
-        """The task to reproduce in a scene with this context (II-D)."""
+    def _check_learned(self) -> None:
         if self.regions is None:
             raise RuntimeError("the learner has not grouped its demonstrations yet")
+
+    def select(self, context: np.ndarray) -> Selection:
+        """The task to reproduce in a scene with this context (II-D)."""
+        self._check_learned()
         scores = log_relevance(self.regions, context)
         t = int(np.argmax(scores))
         return Selection(t, self.tasks[t].framing, scores)
 
     def policy(self, task: int) -> ILOGMR:
         """ILO-GMR over the data of ``task`` in its framing (II-E)."""
+        self._check_learned()
         learned = self.tasks[task]
         return ILOGMR(
             [self.demonstrations[i] for i in learned.members],

@@ -9,45 +9,26 @@ round it in the demonstrated direction for at least ``min_laps`` laps.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import comb
 
 import numpy as np
 
 from .shapes import distance_to_outline, shape_scale, winding_angle
 
-__all__ = ["adjusted_rand_index", "ReproductionQuality", "reproduction_quality", "majority_labels"]
+__all__ = ["adjusted_rand_index", "ReproductionQuality", "reproduction_quality"]
 
 
 def adjusted_rand_index(truth, predicted) -> float:
-    """Adjusted Rand index of two labelings of the same items (Hubert and Arabie)."""
-    truth = np.asarray(truth)
-    predicted = np.asarray(predicted)
+    """Adjusted Rand index of two labelings of the same items (Hubert and Arabie 1985).
+
+    1 for the same partition, about 0 for a random one
+    (``sklearn.metrics.adjusted_rand_score``).
+    """
+    from sklearn.metrics import adjusted_rand_score  # scikit-learn takes seconds to import: only when asked
+
+    truth, predicted = np.asarray(truth), np.asarray(predicted)
     if truth.shape != predicted.shape:
         raise ValueError("both labelings must label the same items")
-    _, a = np.unique(truth, return_inverse=True)
-    _, b = np.unique(predicted, return_inverse=True)
-    table = np.zeros((a.max() + 1, b.max() + 1), dtype=int)
-    np.add.at(table, (a, b), 1)
-    pairs = sum(comb(int(v), 2) for v in table.ravel())
-    rows = sum(comb(int(v), 2) for v in table.sum(axis=1))
-    cols = sum(comb(int(v), 2) for v in table.sum(axis=0))
-    total = comb(len(truth), 2)
-    if total == 0:
-        return 1.0
-    expected = rows * cols / total
-    maximum = (rows + cols) / 2
-    if maximum == expected:
-        return 1.0
-    return float((pairs - expected) / (maximum - expected))
-
-
-def majority_labels(found: np.ndarray, truth: list[str], n_found: int) -> list[str | None]:
-    """The true task most members of each found task belong to (None if empty)."""
-    out: list[str | None] = []
-    for t in range(n_found):
-        names = [truth[i] for i in np.flatnonzero(np.asarray(found) == t)]
-        out.append(max(set(names), key=names.count) if names else None)
-    return out
+    return float(adjusted_rand_score(truth, predicted))
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,11 @@ VELOCITY_WINDOW = 3
 
 
 def _moving_average(values: np.ndarray, window: int) -> np.ndarray:
-    """Centred moving average over the ``window`` samples nearest in time,
-    shrinking the window at the ends. ``values`` has shape (n_samples, n_dims)."""
+    """Centred moving average over the ``window`` samples nearest in time.
+
+    At a trajectory's ends the window is cut, not shifted: the first and last
+    samples average ``window // 2 + 1`` values (4 of 7), the next ones 5 and
+    6. ``values`` has shape (n_samples, n_dims)."""
     n = len(values)
     half = window // 2
     cum = np.vstack([np.zeros((1, values.shape[1])), np.cumsum(values, axis=0)])

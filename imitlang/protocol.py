@@ -20,6 +20,8 @@ from typing import Annotated, Literal, TypeVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from .control import CHECK_EVERY, EPISODE_LAPS
+
 __all__ = [
     "PROTOCOL_VERSION", "ROLES", "Keys", "ProtocolError", "decode", "encode", "json_schemas",
     "Message", "ProcessInfo", "Ack", "ExperimentSetup", "SoundMessage", "Utterance", "DemonstrationMessage",
@@ -184,7 +186,7 @@ class StopRule(Message):
     outline: list[Vec2] = Field(min_length=3)
     center: Vec2
     scale: Finite = Field(gt=0)
-    laps: Finite = 2.0
+    laps: Finite = EPISODE_LAPS
 
 
 class EpisodeSetup(Message):
@@ -194,7 +196,7 @@ class EpisodeSetup(Message):
     hand_start: Vec2
     object_position: Vec2
     n_ticks: int = Field(ge=1)
-    check_every: int = Field(default=20, ge=1)
+    check_every: int = Field(default=CHECK_EVERY, ge=1)
     stop: StopRule | None = None
 
 

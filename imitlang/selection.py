@@ -12,7 +12,16 @@ hand's start position, the object's position and the speech vector (see
 :func:`imitlang.demonstration.context_vector`). A dimension in which a task's
 members agree closely (a narrow Gaussian) is one that triggers the task; that
 is how the learner finds, unaided, that speech matters for some tasks and not
-for others (:func:`speech_switch_fraction`).
+for others (:func:`speech_switch_fraction`, the task's *speech relevance*).
+
+The mean and variance of a task's data are the maximum-likelihood ones
+(divisor ``n``); a relative floor of ``1e-12`` of the pooled variance keeps a
+dimension in which every member agrees exactly from giving an infinite density.
+
+References
+----------
+.. [1] Cederborg, T., Oudeyer, P.-Y. (2010). Imitation learning of motor
+   primitives and language bootstrapping in robots. IEEE/RSJ IROS.
 """
 
 from __future__ import annotations
@@ -27,7 +36,7 @@ __all__ = [
     "fit_task_regions",
     "log_relevance",
     "select_task",
-    "speech_relevance",
+    "speech_concentration",
     "speech_switch_fraction",
 ]
 
@@ -85,10 +94,11 @@ def fit_task_regions(
     variance_prior : float
         Pseudo-count ``nu`` of a prior at the pooled variance of the
         dimension over all demonstrations, ``s_p^2``: a task of ``n`` members
-        gets ``(n s^2 + nu s_p^2) / (n + nu)``. Four
-        demonstrations give variances off by a factor of several by chance; in
-        a dimension that does not matter (the hand's start, in paper2010) that
-        chance alone would decide the selection. 0 as printed.
+        gets ``(n s^2 + nu s_p^2) / (n + nu)``. A few demonstrations give
+        variances off by a factor of several by chance; in a dimension that
+        matters for none of the tasks (where the hand starts, when every task
+        starts it in the same region) that chance alone would decide the
+        selection. 0 as printed.
     predictive : bool
         Score with the posterior predictive of a Normal of unknown mean and
         variance, the variance prior above being its inverse-gamma part: a
@@ -153,16 +163,17 @@ def select_task(regions: TaskRegions, context: np.ndarray) -> int:
     return int(np.argmax(log_relevance(regions, context)))
 
 
-def speech_relevance(regions: TaskRegions, speech_dims: slice | np.ndarray) -> np.ndarray:
-    """How strongly speech triggers each task, in nats.
+def speech_concentration(regions: TaskRegions, speech_dims: slice | np.ndarray) -> np.ndarray:
+    """How concentrated each task's speech regions are, in nats (a diagnostic).
 
     Half the mean log ratio of the pooled variance to the task's variance over
     the speech dimensions: 0 when the task's members heard sounds as varied as
-    all sounds heard, large when they all heard the same word.
+    all sounds heard, large when they all heard the same word. The learner's
+    verdict on speech is :func:`speech_switch_fraction`, not this.
 
     Returns
     -------
-    relevance : array, shape (n_tasks,)
+    concentration : array, shape (n_tasks,)
     """
     ratio = regions.pooled_variance[speech_dims][None, :] / regions.variances[:, speech_dims]
     return 0.5 * np.mean(np.log(ratio), axis=1)
@@ -171,7 +182,7 @@ def speech_relevance(regions: TaskRegions, speech_dims: slice | np.ndarray) -> n
 def speech_switch_fraction(
     regions: TaskRegions, contexts: np.ndarray, labels: np.ndarray, speech_dims: slice
 ) -> np.ndarray:
-    """Whether what is said decides each task, measured by the learner's own selection.
+    """Speech relevance: whether what is said decides each task, by the learner's own selection.
 
     For task ``t``, place the learner in ``t``'s typical scene (the mean of
     its members' context) and let it hear, one at a time, each sound heard

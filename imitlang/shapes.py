@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["outline", "distance_to_outline", "winding_angle", "shape_scale"]
+__all__ = ["outline", "distance_to_outline", "winding_angle", "shape_scale", "laps_traced"]
 
 
 def _vertices(shape: str, size: float) -> np.ndarray:
@@ -111,3 +111,21 @@ def winding_angle(points: np.ndarray, center) -> float:
         return 0.0
     angle = np.arctan2(rel[:, 1], rel[:, 0])
     return float(np.sum(np.angle(np.exp(1j * np.diff(angle)))))
+
+
+def laps_traced(path: np.ndarray, center, outline_points: np.ndarray, scale: float, reach: float = 0.25) -> float:
+    """Laps (unsigned) a path has gone round ``center`` since it first came near the outline.
+
+    Parameters
+    ----------
+    path : array, shape (n_points, 2)
+    center : array-like, shape (2,)
+    outline_points : array, shape (n_vertices, 2)
+    scale : float
+        The shape's radius (:func:`shape_scale`).
+    reach : float
+        "Near": within this many radii of the outline.
+    """
+    path = np.asarray(path, dtype=float)
+    near = np.flatnonzero(distance_to_outline(path, outline_points) < reach * scale)
+    return 0.0 if len(near) == 0 else abs(winding_angle(path[near[0]:], center)) / (2 * np.pi)

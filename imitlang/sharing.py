@@ -1,13 +1,14 @@
 """Task regions shared between tasks, channel by channel (the default's II-D).
 
 Section II-D gives every task its own Gaussian in every context dimension,
-estimated from its members alone. With four demonstrations per task those
+estimated from its members alone. With a few demonstrations per task those
 estimates are noisy, and in a dimension that matters for neither of two tasks
-(the hand's start, in paper2010) the chance difference between their two
-Gaussians alone can decide which one is selected. Yet the demonstrations
-say, for each part of the context, which tasks are alike there: tasks d and
-e of paper2010 hear the same kind of random sounds, tasks a, b and c see the
-object in the same region, every task starts the hand in the same place.
+(where the hand starts, when both start it in the same region) the chance
+difference between their two Gaussians alone can decide which one is
+selected. Yet the demonstrations say, for each part of the context, which
+tasks are alike there: tasks that no word triggers hear the same kind of
+random sounds, tasks triggered by a word may all see the object in the same
+region, tasks may start the hand in the same place.
 
 So the default variant asks, for each *channel* of the context (the hand's
 start, the object's position, the speech vector: see
@@ -36,7 +37,15 @@ these regions until they agree.
 
 Every function here is pure; :func:`fit_shared_regions` returns the
 :class:`~imitlang.selection.TaskRegions` that :func:`~imitlang.selection.log_relevance`
-scores, Gaussian as in II-D.
+scores, Gaussian as in II-D. ``docs/algorithm.md`` ("Shared task regions")
+gives the evidence for each choice.
+
+References
+----------
+.. [1] Murphy, K. P. (2007). Conjugate Bayesian analysis of the Gaussian
+   distribution. Technical note, University of British Columbia.
+.. [2] Heller, K. A., Ghahramani, Z. (2005). Bayesian hierarchical clustering.
+   ICML.
 """
 
 from __future__ import annotations
@@ -77,20 +86,15 @@ class RegionPrior:
     channel_variance_scales : tuple of (str, float) pairs
         ``variance_scale`` of the named channels, in place of the one above.
         Default: the hand's start 1, the object's position 0.1. How much of
-        a channel's variance is spread *between* tasks differs by channel.
-        In paper2010 the object lies above the table for a, b and c, near
-        the hand for d and e, so most of its variance is between tasks; a
-        fraction 0.3 of it gave d and e object regions several times wider
-        than their members' spread (e's y standard deviation 0.52 against
-        0.22), so a chance sound could outweigh where the object is. Every
-        task starts the hand in the same region, so its variance is all
-        within tasks; a fraction 0.3 of it let four starts that happen to lie
-        close together split off a narrow region of their own, and a scene
-        starting elsewhere then lost that task. The evidence (type-II maximum
-        likelihood over scales and partitions) peaks at 0.03-0.1 for the
-        object and at about 1 for the hand in every data set; with these
-        scales selection is better than with 0.3 in all six sets of cached
-        experiments (docs/algorithm.md, "Region prior per channel").
+        a channel's variance is spread *between* tasks differs by channel:
+        where the object lies is often much of what tells tasks apart, so
+        that most of its variance is between tasks and a region needs a small
+        fraction of it; where the hand starts is often common to all tasks,
+        so that its variance is all within tasks, and a small fraction would
+        let a few starts that happen to lie close together split off a
+        narrow region of their own. The evidence (type-II maximum likelihood
+        over scales and partitions) agrees (docs/algorithm.md, "Region prior
+        per channel").
     merge_bias : float
         Log prior odds, in nats, added in favour of each merge (0: the
         evidence alone decides).
@@ -289,16 +293,16 @@ def with_background_channel(
 ) -> TaskRegions:
     """The regions with one channel re-fitted from what the learner found it triggers.
 
-    Once the learner has found that what is said does not trigger tasks d
-    and e (:func:`~imitlang.selection.speech_switch_fraction`), their speech
-    regions become one region fitted on all the sounds heard in them, so the
-    channel adds the same term to both and cancels between them; each task
-    it does trigger gets its own region from its own members, since two
-    triggered tasks that shared it could no longer be told apart by what
-    triggers them. Before, with four sounds per task, d's speech region
-    could be shared with one trigger task and e's with another, and a random
-    sound then decided between d and e; or a trigger word heard ambiguously
-    in one demonstration merged two trigger tasks.
+    The tasks the channel does not trigger, by the learner's own verdict
+    (:func:`~imitlang.selection.speech_switch_fraction`), get one region
+    fitted on all their members' values, so the channel adds the same term to
+    each of them and cancels between them; each task it does trigger gets its
+    own region from its own members, since two triggered tasks that shared it
+    could no longer be told apart by what triggers them. Without this, a few
+    random sounds per task could share one untriggered task's speech region
+    with one triggered task and another's with another, and a random sound
+    would then decide between the untriggered tasks; or a trigger word heard
+    ambiguously in one demonstration could merge two triggered tasks.
 
     Parameters
     ----------
@@ -345,11 +349,10 @@ def speech_background_regions(
     above ``threshold``) give the background tasks of
     :func:`with_background_channel`; the verdicts are then taken again with
     the regions they produced, until they no longer change (at most
-    ``max_rounds`` rounds; measured, one round always sufficed). A verdict
-    taken with regions in which d's four random sounds happen to sit apart
-    from e's says that sounds switch d away; with the background region
-    that split is gone, and so is the wrong verdict (FSDD cached
-    experiments: speech relevance right 277/285 -> 283/285, docs/algorithm.md).
+    ``max_rounds`` rounds). A verdict taken with regions in which one
+    untriggered task's random sounds happen to sit apart from another's says
+    that sounds switch it away; with the background region that split is
+    gone, and so is the wrong verdict.
 
     Parameters
     ----------

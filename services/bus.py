@@ -24,7 +24,7 @@ import zenoh
 from imitlang.protocol import (Ack, Control, ErrorMessage, Keys, Message, ProcessInfo, ProtocolError, StatusMessage,
                                decode, encode)
 
-__all__ = ["client_config", "router_config", "Service", "Item", "log"]
+__all__ = ["client_config", "router_config", "Service", "Item", "log", "RELIABLE", "ALL_REPLIES"]
 
 RELIABLE = dict(congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
 #: Ask every matching queryable, keep every reply (``status/*`` gets one per role).
@@ -261,21 +261,3 @@ class Service:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def role_parser(role: str, description: str):
-    """The options every role takes: ``--connect``, ``--run``, ``--record``, ``--lifetime``."""
-    import argparse
-
-    parser = argparse.ArgumentParser(prog=f"imitlang {role}", description=description)
-    add_role_options(parser)
-    return parser
-
-
-def add_role_options(parser) -> None:
-    """Add the options of :func:`role_parser` to an existing parser."""
-    parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="router endpoint (default %(default)s)")
-    parser.add_argument("--run", dest="run_id", required=True, help="run id: keys live under imitlang/<run>/")
-    parser.add_argument("--record", default=None, help="write this process's Rerun recording to this .rrd")
-    parser.add_argument("--lifetime", type=float, default=900.0,
-                        help="give up and exit after this many seconds (default %(default)s)")

@@ -21,16 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from imitlang.cli import add_experiment_options, experiment_setup
-from imitlang.experiment import (EPISODE_LAPS, IdealShape, SeedStreams, make_demonstrations, make_scenes,
-                                 score_episode, seed_record)
-from imitlang.metrics import adjusted_rand_index, majority_labels
+from imitlang.dataset import make_demonstrations, make_scenes
+from imitlang.metrics import adjusted_rand_index
+from imitlang.options import experiment_setup
 from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeScore, EpisodeSetup,
                                ExperimentSetup, LearnRequest, LearnResult, ProcessInfo, SceneMessage,
                                SelectionMessage, SoundMessage, StatusMessage, StopRule, Utterance, decode)
 from imitlang.recording import Recorder
+from imitlang.scoring import IdealShape, majority_labels, score_episode, seed_record
+from imitlang.seeds import SeedStreams
 
-from .bus import ALL_REPLIES, Service, add_role_options, log, role_parser
+from .bus import ALL_REPLIES, Service, log
 
 ROLE = "demonstrator"
 
@@ -137,18 +138,20 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
                             else {"utterance": Utterance.from_sound(scene.sound)})),
             SelectionMessage, timeout=30.0)
         shape = IdealShape.in_scene(scene.task, scene.object_position)
-        stop = StopRule(outline=shape.outline.tolist(), center=shape.center.tolist(), scale=shape.scale,
-                        laps=EPISODE_LAPS)
+        rule = shape.stop_rule()
+        stop = StopRule(outline=rule.outline.tolist(), center=rule.center.tolist(), scale=rule.scale, laps=rule.laps)
         recorder.ideal_shape(scene.episode, step, shape.outline)
         bus.request(keys.robot_setup(scene.episode),
                     EpisodeSetup(episode=scene.episode, hand_start=scene.hand_start.tolist(),
                                  object_position=scene.object_position.tolist(),
-                                 n_ticks=scenario.reproduction_ticks, stop=stop), Ack)
+                                 n_ticks=scenario.reproduction_ticks, check_every=rule.check_every, stop=stop),
+                    Ack)
         outcome = await_outcome(bus, scene.episode, args.episode_timeout)
         if outcome.ended_by == "error":
             raise RunFailed(f"episode {scene.episode}: {outcome.detail}")
         selected_name = found_as[selection.task]
-        record = score_episode(scene, selected_name, selection.framing, np.array(outcome.path))
+        record = score_episode(scene.episode, scene.task, scene.object_position, selected_name, selection.framing,
+                               np.array(outcome.path))
         error = record["reproduction_error"]
         score = EpisodeScore(**{**record, "reproduction_error": error if np.isfinite(error) else None})
         bus.put(keys.score(scene.episode), score)
@@ -178,24 +181,6 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
     }
 
 
-def add_options(parser, role_options: bool = True) -> None:
-    """The demonstrator's command-line options (``imitlang demonstrator``)."""
-    if role_options:
-        add_role_options(parser)
-    add_experiment_options(parser)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--json", default=None, help="write the results here (default: none)")
-    parser.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the learner and robot")
-    parser.add_argument("--learn-timeout", type=float, default=300.0)
-    parser.add_argument("--episode-timeout", type=float, default=120.0)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = role_parser(ROLE, __doc__.splitlines()[0])
-    add_options(parser, role_options=False)
-    return serve(parser.parse_args(argv))
-
-
 def serve(args) -> int:
     """Run the demonstrator: the whole experiment of one seed; returns the exit code."""
     os.environ.setdefault("RERUN_ANALYTICS", "off")
@@ -222,7 +207,3 @@ def serve(args) -> int:
     recorder.close()
     log(ROLE, "stopped")
     return code
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,8 +1,9 @@
 """``imitlang run``: a local router and the three roles as separate processes.
 
-Starts ``python -m services.router`` on 127.0.0.1 and a free port, then the
-learner, the robot and the demonstrator (``python -m services.<role>
---connect tcp/127.0.0.1:PORT --run ID ...``), all in one process group.
+Starts ``imitlang router`` on 127.0.0.1 and a free port, then the learner,
+the robot and the demonstrator (``imitlang <role> --connect
+tcp/127.0.0.1:PORT --run ID ...``, each ``python -m imitlang`` with this
+Python), all in one process group.
 When the demonstrator ends, the others get ``control`` stop; anything still
 running after the timeouts is killed with its group. The per-process
 recordings are merged with a default blueprint into ``DIR/<run-id>.rrd``
@@ -23,6 +24,7 @@ from datetime import datetime
 from pathlib import Path
 
 from imitlang.recording import save_blueprint
+from imitlang.results import ORACLE_NOTE, print_episodes, print_results
 
 ROLES = ("learner", "robot", "demonstrator")
 
@@ -74,20 +76,14 @@ def merge(parts: list[Path], out: Path) -> None:
         raise RuntimeError(f"rerun rrd merge failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
 
 
-def print_table(record: dict, out=sys.stdout) -> None:
-    """The results of a run, one line per episode and a summary."""
-    print(f"\n{'episode':>7} {'task':>4} {'selected':>8} {'framing':>8} {'ticks':>5} {'laps':>5} {'error':>6}  result",
-          file=out)
-    for e in record["episodes"]:
-        err = e["reproduction_error"]
-        err = f"{err:6.3f}" if err is not None and err == err and err != float("inf") else "   inf"
-        print(f"{e['episode']:>7} {e['task']:>4} {str(e['selected_task']):>8} {e['framing']:>8} {e['ticks']:>5} "
-              f"{e['laps']:>5.2f} {err}  {'success' if e['success'] else 'failure'}", file=out)
-    print(f"\nseed {record['seed']}: {record['tasks_found']} tasks found, ARI {record['ari']:.3f}, "
-          f"certain {record['certain_fraction']:.1%}, framing {record['framings_correct']}/{record['framings_total']}, "
-          f"speech relevance {record['speech_relevance_correct']}/{record['speech_relevance_total']}, "
-          f"selection {record['selection_correct']}/{record['selection_total']}, "
-          f"reproduction {record['reproduction_success']}/{record['reproduction_total']}", file=out)
+def print_run(record: dict, out=sys.stdout) -> None:
+    """The results of a run: one line per episode, the seed's line and summary, the processes."""
+    print(file=out)
+    print_episodes(record, out)
+    print(file=out)
+    speech = record.get("speech_source", {})
+    note = ORACLE_NOTE if speech.get("kind") == "oracle" else json.dumps(speech.get("source", speech))
+    print_results([record], note, out)
     print("processes: " + ", ".join(f"{p['role']} (pid {p['pid']}, {p['host']})" for p in record["processes"]),
           file=out)
 
@@ -112,7 +108,7 @@ def _stop(procs: dict[str, subprocess.Popen], pgid: int | None, grace: float) ->
                 pass
 
 
-def launch(args) -> int:
+def serve(args) -> int:
     """Run the distributed experiment; returns the exit code.
 
     ``args`` has ``scenario, variant, speech, seed, out, run_id, timeout``
@@ -130,8 +126,6 @@ def launch(args) -> int:
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     env = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONUNBUFFERED": "1"}
-    root = Path(__file__).resolve().parents[1]
-    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     stdout = subprocess.DEVNULL if getattr(args, "quiet", False) else None
     procs: dict[str, subprocess.Popen] = {}
     pgid = None
@@ -145,7 +139,7 @@ def launch(args) -> int:
     try:
         def spawn(name: str, argv: list[str]) -> None:
             nonlocal pgid
-            procs[name] = subprocess.Popen([sys.executable, "-m", f"services.{name}", *argv], env=env, cwd=root,
+            procs[name] = subprocess.Popen([sys.executable, "-m", "imitlang", name, *argv], env=env,
                                            stdout=stdout, process_group=0 if pgid is None else pgid)
             if pgid is None:
                 pgid = procs[name].pid
@@ -176,7 +170,7 @@ def launch(args) -> int:
         if not getattr(args, "keep_parts", False):
             shutil.rmtree(parts_dir, ignore_errors=True)
         record = json.loads(results.read_text())
-        print_table(record)
+        print_run(record)
         print(f"\nwrote {rrd} and {results} in {time.monotonic() - started:.1f} s; "
               f"view it with: rerun {rrd}", flush=True)
         return 0

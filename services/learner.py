@@ -21,13 +21,13 @@ import time
 import numpy as np
 
 from imitlang.demonstration import Demonstration, context_vector
-from imitlang.experiment import SeedStreams
 from imitlang.learner import Learner, learner_config
 from imitlang.protocol import (DemonstrationMessage, ExperimentSetup, LearnedTaskMessage, LearnRequest,
                                LearnResult, RobotCommand, RobotState, SceneMessage, SelectionMessage, SoundMessage)
 from imitlang.recording import Recorder
+from imitlang.seeds import SeedStreams
 
-from .bus import Item, Service, add_role_options, log, role_parser
+from .bus import Item, Service, log
 
 ROLE = "learner"
 
@@ -233,7 +233,7 @@ class LearnerService:
             everything = np.arange(len(self.policy.inputs))
             self.recorder.selection(state.episode, state.step, text,
                                     self.policy.in_scene(everything, np.array(state.object_position)))
-        prediction = self.policy.predict(hand, np.array(state.velocity), np.array(state.object_position))
+        prediction = self.policy.step(hand, np.array(state.velocity), np.array(state.object_position))
         command = RobotCommand(episode=state.episode, tick=state.tick,
                                displacement=prediction.displacement.tolist(),
                                direction=prediction.direction.tolist(), amplitude=float(prediction.amplitude))
@@ -242,15 +242,6 @@ class LearnerService:
         self.recorder.prediction(state.episode, state.tick, state.step, hand, prediction.direction,
                                  prediction.amplitude,
                                  self.policy.in_scene(prediction.neighbours, np.array(state.object_position)))
-
-
-def add_options(parser) -> None:
-    """The learner's command-line options (``imitlang learner``)."""
-    add_role_options(parser)
-
-
-def main(argv: list[str] | None = None) -> int:
-    return serve(role_parser(ROLE, __doc__.splitlines()[0]).parse_args(argv))
 
 
 def serve(args) -> int:
@@ -275,7 +266,3 @@ def serve(args) -> int:
     recorder.close()
     log(ROLE, "stopped")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

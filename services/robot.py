@@ -4,10 +4,10 @@ Queryables: ``robot/setup/*`` (:class:`EpisodeSetup`, acknowledged at once;
 the episode then runs on the main thread), ``episode/*`` (the outcome of a
 finished episode, for a demonstrator that missed the publication) and
 ``status/robot``. Per tick it publishes :class:`RobotState` on
-``robot/state`` and waits for the :class:`RobotCommand` of that tick on
-``robot/command``, asking again every ``--resend`` seconds; it publishes
-:class:`EpisodeOutcome` on ``episode/<episode>`` when the shape has been
-traced ``stop.laps`` times or after ``n_ticks``.
+``robot/state``, waits for the :class:`RobotCommand` of that tick on
+``robot/command`` (asking again every ``--resend`` seconds) and takes the
+world's step (:meth:`imitlang.control.Episode.advance`); it publishes
+:class:`EpisodeOutcome` on ``episode/<episode>`` when the episode is over.
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ from collections import deque
 
 import numpy as np
 
-from imitlang.experiment import laps_traced
+from imitlang.control import Episode, StopRule
 from imitlang.protocol import EpisodeOutcome, EpisodeSetup, RobotCommand, RobotState, encode
 from imitlang.recording import Recorder
 from imitlang.robot import SimulatedRobot
 
-from .bus import Item, Service, add_role_options, log, role_parser
+from .bus import Item, Service, log
 
 ROLE = "robot"
 
@@ -83,53 +83,40 @@ class RobotService:
         return self.commands.pop((episode, tick))
 
     def run_episode(self, setup: EpisodeSetup) -> EpisodeOutcome:
-        """Closed loop until the laps are traced or the ticks are spent."""
+        """Closed loop until the episode is over, or no command comes."""
         self.episode = setup.episode
         self.bus.state = f"episode {setup.episode}"
-        robot = SimulatedRobot(np.array(setup.hand_start), np.array(setup.object_position))
-        stop = setup.stop
-        ended_by, detail, tick = "ticks", "", 0
-        for tick in range(setup.n_ticks):
-            self._state = RobotState(episode=setup.episode, tick=tick, step=self.step, hand=robot.hand.tolist(),
-                                     velocity=robot.velocity.tolist(), object_position=setup.object_position)
+        stop = None if setup.stop is None else StopRule(
+            np.array(setup.stop.outline), np.array(setup.stop.center), setup.stop.scale, setup.stop.laps,
+            setup.check_every)
+        episode = Episode(SimulatedRobot(np.array(setup.hand_start), np.array(setup.object_position)),
+                          setup.n_ticks, stop)
+        failed, detail = False, ""
+        while not episode.over:
+            tick = episode.ticks
+            hand, velocity, _ = episode.state()
+            self._state = RobotState(episode=setup.episode, tick=tick, step=self.step, hand=hand.tolist(),
+                                     velocity=velocity.tolist(), object_position=setup.object_position)
             self.bus.put(self.bus.keys.robot_state, self._state)
             command = self._command(setup.episode, tick)
             if command is None:
-                ended_by = "error"
-                detail = ("stopped" if self.stopped else f"no command for tick {tick} within {self.give_up} s")
+                failed = True
+                detail = "stopped" if self.stopped else f"no command for tick {tick} within {self.give_up} s"
                 log(ROLE, detail)
                 break
-            robot.apply(np.array(command.displacement))
-            self.recorder.robot_tick(setup.episode, tick, self.step, robot.path, setup.object_position)
+            episode.advance(np.array(command.displacement))
+            self.recorder.robot_tick(setup.episode, tick, self.step, episode.path, setup.object_position)
             self.step += 1
-            if (stop is not None and (tick + 1) % setup.check_every == 0
-                    and laps_traced(robot.path, np.array(stop.center), np.array(stop.outline), stop.scale) >= stop.laps):
-                ended_by = "laps"
-                break
-        path = robot.path
+        path = episode.path
         self.recorder.episode_end(setup.episode, len(path) - 1, self.step, path)
         self.step += 1  # a gap between episodes on the reproduction timeline
         self.commands = {k: v for k, v in self.commands.items() if k[0] != setup.episode}
-        outcome = EpisodeOutcome(episode=setup.episode, ticks=len(path) - 1, path=path.tolist(), ended_by=ended_by,
-                                 detail=detail)
+        outcome = EpisodeOutcome(episode=setup.episode, ticks=len(path) - 1, path=path.tolist(),
+                                 ended_by="error" if failed else episode.ended_by, detail=detail)
         self.outcomes[setup.episode] = outcome
         self.episode = None
         self.bus.state = "idle"
         return outcome
-
-
-def add_options(parser) -> None:
-    """The robot's command-line options (``imitlang robot``)."""
-    add_role_options(parser)
-    parser.add_argument("--resend", type=float, default=1.0, help="ask again for a command after this many s")
-    parser.add_argument("--give-up", type=float, default=30.0, help="end an episode with no command for this long")
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = role_parser(ROLE, __doc__.splitlines()[0])
-    parser.add_argument("--resend", type=float, default=1.0, help="ask again for a command after this many s")
-    parser.add_argument("--give-up", type=float, default=30.0, help="end an episode with no command for this long")
-    return serve(parser.parse_args(argv))
 
 
 def serve(args) -> int:
@@ -155,7 +142,3 @@ def serve(args) -> int:
     recorder.close()
     log(ROLE, "stopped")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -145,19 +145,20 @@ def test_floor_and_normalize_invariants(m, floor):
     assert out.min() >= floor * (1 - 1e-9)
 
 
-def _random_problem(seed, n=6, n_framings=2):
-    rng = np.random.default_rng(seed)
-    d = rng.uniform(0.05, 2.0, (n, n, n_framings))
+@st.composite
+def grouping_problems(draw, n=6, n_framings=2):
+    """Memberships (n, n) and symmetric policy differences (n, n, n_framings) with a zero diagonal."""
+    d = draw(arrays(np.float64, (n, n, n_framings), elements=st.floats(0.05, 2.0)))
     diff = (d + d.transpose(1, 0, 2)) / 2
     diff[np.arange(n), np.arange(n)] = 0
-    m = floor_and_normalize(rng.uniform(size=(n, n)), 1e-4)
+    m = floor_and_normalize(draw(arrays(np.float64, (n, n), elements=st.floats(1e-3, 1.0))), 1e-4)
     return m, diff
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.integers(0, 10_000), st.sampled_from(["paper", "default"]))
-def test_grouping_step_keeps_rows_normalized_above_floor(seed, variant):
-    m, diff = _random_problem(seed)
+@given(grouping_problems(), st.sampled_from(["paper", "default"]))
+def test_grouping_step_keeps_rows_normalized_above_floor(problem, variant):
+    m, diff = problem
     config = GroupingConfig() if variant == "paper" else GroupingConfig(
         preference="mean_one", push="inverted", framing_strength=0.2)
     w = framing_preference(diff, config.preference)
@@ -169,11 +170,11 @@ def test_grouping_step_keeps_rows_normalized_above_floor(seed, variant):
 
 
 @settings(max_examples=20, deadline=None)
-@given(st.integers(0, 10_000))
-def test_permuting_demonstrations_permutes_the_step(seed):
-    m, diff = _random_problem(seed)
+@given(grouping_problems(), st.permutations(range(6)))
+def test_permuting_demonstrations_permutes_the_step(problem, perm):
+    m, diff = problem
+    perm = np.array(perm)
     config = GroupingConfig(preference="mean_one", push="inverted", framing_strength=0.2)
-    perm = np.random.default_rng(seed + 1).permutation(len(m))
     w = framing_preference(diff, config.preference)
     out, _ = grouping_step(m, diff, w, config)
     out_p, _ = grouping_step(m[perm], diff[perm][:, perm], w[perm], config)
@@ -182,15 +183,15 @@ def test_permuting_demonstrations_permutes_the_step(seed):
 
 def test_tasks_of_settled_memberships_are_the_columns_above_one_half():
     m = np.array([[0.9, 0.05, 0.05, 0.0], [0.8, 0.1, 0.1, 0.0], [0.0, 0.02, 0.97, 0.01], [0.01, 0.0, 0.98, 0.01]])
-    tasks, labels = tasks_of(m)
-    assert tasks.tolist() == [0, 2] and labels.tolist() == [0, 0, 1, 1]
+    columns, labels = tasks_of(m)
+    assert columns.tolist() == [0, 2] and labels.tolist() == [0, 0, 1, 1]
 
 
 def test_a_demonstration_that_joined_no_task_is_not_put_into_another_task():
     # Row 2 has no membership above 0.5; its most probable candidate (3) holds no one else.
     m = np.array([[0.9, 0.05, 0.05, 0.0], [0.85, 0.1, 0.05, 0.0], [0.3, 0.0, 0.3, 0.4], [0.0, 0.02, 0.97, 0.01]])
-    tasks, labels = tasks_of(m)
-    assert tasks.tolist() == [0, 2, 3]
+    columns, labels = tasks_of(m)
+    assert columns.tolist() == [0, 2, 3]
     assert labels.tolist() == [0, 0, 2, 1]
 
 
@@ -209,9 +210,9 @@ def test_fragments_nearer_each_other_than_any_settled_task_become_one_task():
     d = np.full((6, 6), far)
     d[:3, :3] = 0.05
     d[3:, 3:] = near
-    tasks, labels = tasks_of(m)
+    columns, labels = tasks_of(m)
     assert labels.tolist() == [0, 0, 0, 1, 1, 2]
-    joined, labels = join_fragments(m, _two_framing_differences(d), tasks, labels)
+    joined, labels = join_fragments(m, _two_framing_differences(d), columns, labels)
     assert labels.tolist() == [0, 0, 0, 1, 1, 1]
     assert joined.tolist() == [0, 1]  # the heavier part's column
 
@@ -223,49 +224,54 @@ def test_a_fragment_nearer_a_settled_task_than_the_other_fragment_is_not_joined(
     d[:3, :3] = 0.05
     d[3:5, 3:5] = 0.2
     d[5, :3] = d[:3, 5] = 0.5  # demonstration 5 is nearer the settled task than the fragment 3-4
-    tasks, labels = tasks_of(m)
-    joined, labels = join_fragments(m, _two_framing_differences(d), tasks, labels)
+    columns, labels = tasks_of(m)
+    joined, labels = join_fragments(m, _two_framing_differences(d), columns, labels)
     assert labels.tolist() == [0, 0, 0, 1, 1, 2]
-    assert joined.tolist() == tasks.tolist()
+    assert joined.tolist() == columns.tolist()
 
 
 def test_nothing_is_joined_when_no_task_has_settled():
     m = np.full((4, 4), 0.25)
     m[np.arange(4), np.arange(4)] = 0.4
     m = m / m.sum(axis=1, keepdims=True)
-    tasks, labels = tasks_of(m)
-    joined, joined_labels = join_fragments(m, _two_framing_differences(np.full((4, 4), 0.01)), tasks, labels)
-    assert joined.tolist() == tasks.tolist() and joined_labels.tolist() == labels.tolist()
+    columns, labels = tasks_of(m)
+    joined, joined_labels = join_fragments(m, _two_framing_differences(np.full((4, 4), 0.01)), columns, labels)
+    assert joined.tolist() == columns.tolist() and joined_labels.tolist() == labels.tolist()
 
 
 def test_settled_memberships_are_left_as_they_are():
     m = np.array([[0.9, 0.05, 0.05, 0.0], [0.8, 0.1, 0.1, 0.0], [0.0, 0.02, 0.97, 0.01], [0.01, 0.0, 0.98, 0.01]])
     d = _two_framing_differences(np.full((4, 4), 0.01))  # even when all are alike
-    tasks, labels = tasks_of(m)
-    joined, joined_labels = join_fragments(m, d, tasks, labels)
-    assert joined.tolist() == tasks.tolist() and joined_labels.tolist() == labels.tolist()
+    columns, labels = tasks_of(m)
+    joined, joined_labels = join_fragments(m, d, columns, labels)
+    assert joined.tolist() == columns.tolist() and joined_labels.tolist() == labels.tolist()
 
 
-@pytest.mark.parametrize("seed", [5, 23, 35])
-def test_default_grouping_finds_the_task_whose_demonstrations_never_settle(seed):
-    """In these seeds of paper2010 (of 0-199) task a's four demonstrations stay fragments after 50 steps."""
+def _demonstration(kind, rng, n=80):
+    """A constructed demonstration: a circle round the origin, or a straight stroke to the right."""
+    from imitlang.demonstration import Demonstration
+
+    s = np.linspace(0, 1, n)[:, None]
+    if kind == "circle":
+        a = 2 * np.pi * 1.5 * s[:, 0] + rng.uniform(0, 2 * np.pi)
+        positions = np.c_[np.cos(a), np.sin(a)]
+    else:
+        positions = np.c_[3 * s[:, 0], np.zeros(n)] + rng.uniform(-1, 1, 2)
+    return Demonstration(positions + 0.01 * rng.standard_normal((n, 2)), rng.uniform(-1, 1, 2), np.ones(1))
+
+
+def test_group_joins_the_fragments_of_its_final_memberships():
+    """``group`` with ``join_fragments`` is ``join_fragments`` of what the steps end in (constructed data)."""
     import dataclasses
 
-    from imitlang.experiment import SeedStreams, make_demonstrations
     from imitlang.grouping import group
-    from imitlang.learner import learner_config
-    from imitlang.metrics import adjusted_rand_index
-    from imitlang.oracle import OracleHearing
-    from imitlang.scenario import load_scenario
 
-    scenario = load_scenario("paper2010")
-    streams = SeedStreams.from_seed(seed)
-    demos, plan = make_demonstrations(scenario, OracleHearing(scenario.trigger_words), streams)
-    truth = [t.name for t in plan]
-    config = learner_config("default").grouping
-    state = streams.learner.bit_generator.state
-    without = group(demos, dataclasses.replace(config, join_fragments=False), streams.learner)
-    streams.learner.bit_generator.state = state
-    result = group(demos, config, streams.learner)
-    assert adjusted_rand_index(truth, without.labels) < 1
-    assert adjusted_rand_index(truth, result.labels) == 1.0 and result.n_tasks == 5
+    rng = np.random.default_rng(0)
+    demos = [_demonstration(kind, rng) for kind in ["circle"] * 4 + ["stroke"] * 4]
+    config = GroupingConfig(compare_points=20, steps=3, join_fragments=False)  # too few steps to settle
+    plain = group(demos, config, np.random.default_rng(1))
+    joined = group(demos, dataclasses.replace(config, join_fragments=True), np.random.default_rng(1))
+    columns, labels = join_fragments(plain.memberships, plain.differences, plain.columns, plain.labels)
+    np.testing.assert_array_equal(joined.columns, columns)
+    np.testing.assert_array_equal(joined.labels, labels)
+    np.testing.assert_array_equal(joined.memberships, plain.memberships)

@@ -43,10 +43,14 @@ def test_palette_is_stable():
     assert (palette([0]) == palette([20])).all()
 
 
-def test_disabled_recorder_does_nothing(tmp_path):
+def test_disabled_recorder_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # anything it wrote by a relative path would land here
     rec = Recorder("x", None)
+    rec.demonstrations(_demos(2), FRAMINGS[:2])
     rec.grouping_state(GroupingState(0, np.ones((2, 2)), np.zeros(2), np.ones(2), np.ones((2, 2))))
+    rec.episode_end(0, 1, 1, np.zeros((2, 2)))
     rec.close()
+    assert not rec.enabled and not hasattr(rec, "rec")
     assert list(tmp_path.iterdir()) == []
 
 

@@ -23,7 +23,7 @@ pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[1]
 RERUN = str(Path(sys.executable).parent / "rerun")
 SEED = 0
-ENV = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONPATH": str(ROOT)}
+ENV = {**os.environ, "RERUN_ANALYTICS": "off"}
 
 
 @pytest.fixture(scope="module")
@@ -112,8 +112,8 @@ def test_recording_holds_every_grouping_step_and_episode(run):
 
 def test_distributed_run_matches_run_seed(run, scenario_file):
     from imitlang.experiment import run_seed
+    from imitlang.hearing import OracleHearing
     from imitlang.learner import learner_config
-    from imitlang.oracle import OracleHearing
     from imitlang.scenario import load_scenario
 
     out, run_id, code, _, output = run
@@ -160,17 +160,17 @@ def test_malformed_input_is_reported_and_the_learner_keeps_serving(tmp_path):
     import zenoh
 
     from imitlang.protocol import ErrorMessage, Keys, StatusMessage, decode
-    from services.bus import client_config
+    from imitlang.services.bus import client_config
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     endpoint = f"tcp/127.0.0.1:{port}"
-    procs = [subprocess.Popen([sys.executable, "-m", "services.router", "--listen", endpoint, "--lifetime", "60"],
+    procs = [subprocess.Popen([sys.executable, "-m", "imitlang", "router", "--listen", endpoint, "--lifetime", "60"],
                               cwd=ROOT, env=ENV, start_new_session=True)]
     try:
-        procs.append(subprocess.Popen([sys.executable, "-m", "services.learner", "--connect", endpoint, "--run", "bad",
-                                       "--lifetime", "60"], cwd=ROOT, env=ENV, start_new_session=True))
+        procs.append(subprocess.Popen([sys.executable, "-m", "imitlang", "learner", "--connect", endpoint,
+                                       "--run", "bad", "--lifetime", "60"], cwd=ROOT, env=ENV, start_new_session=True))
         keys = Keys("bad")
         with zenoh.open(client_config(endpoint, 10000)) as session:
             errors = []

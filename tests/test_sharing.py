@@ -24,10 +24,16 @@ def test_evidence_is_the_integral_of_likelihood_times_prior():
     x = np.array([0.1, 1.2])
 
     def integrand(mu, s2):
-        return (np.prod(stats.norm.pdf(x, mu, np.sqrt(s2))) * stats.norm.pdf(mu, mu0[0], np.sqrt(s2 / kappa0))
-                * stats.invgamma.pdf(s2, alpha0, scale=beta0[0]))
+        likelihood = stats.norm.pdf(x[0], mu, np.sqrt(s2)) * stats.norm.pdf(x[1], mu, np.sqrt(s2))
+        return likelihood * stats.norm.pdf(mu, mu0[0], np.sqrt(s2 / kappa0)) * stats.invgamma.pdf(s2, alpha0,
+                                                                                               scale=beta0[0])
 
-    value, _ = integrate.dblquad(integrand, 1e-6, 60.0, -15.0, 15.0, epsabs=1e-12)
+    # a fine grid in (mu, log s2), trapezoid rule: ds2 = s2 d(log s2)
+    mu = np.linspace(-15.0, 15.0, 1501)[:, None]
+    log_s2 = np.linspace(np.log(1e-5), np.log(200.0), 1001)[None, :]
+    s2 = np.exp(log_s2)
+    density = integrand(mu, s2) * s2
+    value = integrate.trapezoid(integrate.trapezoid(density, log_s2[0], axis=1), mu[:, 0])
     assert nig_log_evidence(x[:, None], *PRIOR) == pytest.approx(np.log(value), abs=1e-4)
 
 

@@ -111,8 +111,8 @@ def test_encoder_on_tone_words_and_silence():
     v0 = enc.encode(Sound(np.zeros(0, dtype=np.float32), 8000))
     assert v0.shape == (3,) and np.all(np.isfinite(v0))
     assert enc.encode_many(sounds[:4]).shape == (4, 3)
-    for options in ({"clustering": "kmedoids"}, {"similarity": "exp"}, {"cluster_features": "power"},
-                    {"energy_weight": 0.5}, {"energy_weight": 0.5, "normalise": "environment"}):
+    for options in ({"cluster_features": "power"}, {"energy_weight": 0.5},
+                    {"energy_weight": 0.5, "normalise": "environment"}, {"plp_order": 5}):
         other = SpeechEncoder(k=3, **options).fit(sounds, np.random.default_rng(0))
         v = other.encode(sounds[0])
         assert v.shape == (3,) and np.all((v > 0) & (v <= 1))
@@ -170,10 +170,8 @@ def test_softmax_similarity():
 
 
 def test_encoder_options_validated():
-    with pytest.raises(ValueError, match="clustering"):
-        SpeechEncoder(clustering="dbscan")
-    with pytest.raises(ValueError, match="similarity"):
-        SpeechEncoder(similarity="cosine")
+    with pytest.raises(TypeError, match="clustering"):  # one clustering, one prototype, one similarity
+        SpeechEncoder(clustering="kmedoids")
     with pytest.raises(ValueError, match="temperature"):
         SpeechEncoder(temperature=0.0)
     with pytest.raises(ValueError, match="cluster_features"):
@@ -263,3 +261,42 @@ def test_plp_trajectory_frames_loudness_and_the_encoder_block():
     assert np.allclose(b[:, :8], a[:, :8]) and np.allclose(b[:, -1], a[:, -1])
     utt = SpeechEncoder(k=2, n_mfcc=8, n_mels=24, plp_order=5).fit(sounds).trajectory(sounds[0])
     assert utt.shape[1] == 16 and np.allclose(utt[:, 8:].mean(axis=0), 0.0, atol=1e-9)
+
+
+def _python_dtw_path(x, y):
+    """The optimal alignment by a plain dynamic programme (same steps and weights as ours), for the test."""
+    cost = np.sqrt(((x[:, None, :] - y[None, :, :]) ** 2).sum(axis=2))
+    n, m = cost.shape
+    acc = np.full((n, m), np.inf)
+    acc[0, 0] = cost[0, 0]
+    for i in range(n):
+        for j in range(m):
+            if i == j == 0:
+                continue
+            acc[i, j] = min(acc[i - 1, j - 1] + 2 * cost[i, j] if i and j else np.inf,
+                            acc[i - 1, j] + cost[i, j] if i else np.inf,
+                            acc[i, j - 1] + cost[i, j] if j else np.inf)
+    path, (i, j) = [(n - 1, m - 1)], (n - 1, m - 1)
+    while (i, j) != (0, 0):
+        before = [(a, b, w) for a, b, w in ((i - 1, j - 1, 2), (i - 1, j, 1), (i, j - 1, 1)) if a >= 0 and b >= 0]
+        i, j, _ = min(before, key=lambda s: acc[s[0], s[1]] + s[2] * cost[i, j])
+        path.append((i, j))
+    return path[::-1]
+
+
+def test_dtw_barycenter_is_the_mean_of_the_aligned_frames():
+    """One DBA iteration (Petitjean et al. 2011) worked independently: align each sequence to the
+    average with a plain DTW, average the frames aligned to each average frame."""
+    from imitlang.speech.dtw import dtw_barycenter
+
+    rng = np.random.default_rng(3)
+    base = np.cumsum(rng.normal(size=(12, 3)), axis=0)
+    seqs = [base[np.sort(rng.integers(0, 12, size=rng.integers(9, 16)))] + 0.1 * rng.normal(size=(1, 3))
+            for _ in range(4)]
+    init = seqs[0]
+    total, count = np.zeros_like(init), np.zeros(len(init))
+    for s in seqs:
+        for i, j in _python_dtw_path(init, s):
+            total[i] += s[j]
+            count[i] += 1
+    np.testing.assert_allclose(dtw_barycenter(seqs, init, n_iter=1), total / count[:, None], rtol=1e-10)

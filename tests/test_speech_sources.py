@@ -1,4 +1,4 @@
-"""Speech sources and the experiment pipeline (synthesizer and FSDD)."""
+"""Speech sources and hearing from them (synthesizer and FSDD)."""
 
 import functools
 import json
@@ -6,11 +6,17 @@ import json
 import numpy as np
 import pytest
 
-from imitlang.speech import (SynthesizerSource, WavDirectorySource, hear_experiment,
-                             make_source)
-
+from imitlang.hearing import AudioHearing
+from imitlang.speech import SynthesizerSource, WavDirectorySource, make_source
 
 SYNTH_WORDS = ["flower", "triangle", "point"]
+
+
+def hear(source, words, rng, trigger_words, n_environment=50, k=3):
+    """An AudioHearing that has heard the demonstrations' ``words``; their vectors as ``.speech``."""
+    hearing = AudioHearing(source, trigger_words, n_environment, k)
+    hearing.speech = hearing.hear_demonstrations(words, rng)
+    return hearing
 
 
 def _cluster_words(exp):
@@ -79,13 +85,12 @@ def test_synthesis_is_deterministic():
 
 def test_seeded_experiment_is_repeatable():
     def run():
-        return hear_experiment(make_source("synthesizer", words=SYNTH_WORDS),
-                               ["flower", None, "point", "triangle", None],
-                               rng=np.random.default_rng(7), trigger_words=SYNTH_WORDS)
+        return hear(make_source("synthesizer", words=SYNTH_WORDS), ["flower", None, "point", "triangle", None],
+                    np.random.default_rng(7), SYNTH_WORDS, n_environment=12)
 
     a, b = run(), run()
-    assert np.array_equal(a.demo_speech, b.demo_speech)
-    assert [s.word for s in a.demo_sounds] == [s.word for s in b.demo_sounds]
+    assert np.array_equal(a.speech, b.speech)
+    assert [s.word for s in a.demonstration_sounds] == [s.word for s in b.demonstration_sounds]
     assert all(np.array_equal(x.wave, y.wave) for x, y in zip(a.environment, b.environment))
     desc = a.description()["source"]
     assert desc["kind"] == "synthesizer" and desc["deterministic"] is True
@@ -108,29 +113,24 @@ def _synth_rates():
     rates = []
     for seed in range(3):
         rng = np.random.default_rng(seed)
-        exp = hear_experiment(make_source("synthesizer", words=SYNTH_WORDS),
-                              ["flower", None, "point", "triangle", None], rng=rng,
-                              trigger_words=SYNTH_WORDS)
-        assert exp.demo_speech.shape == (5, 3) and np.all(np.isfinite(exp.demo_speech))
-        assert exp.demo_sounds[1].word not in SYNTH_WORDS
+        exp = hear(make_source("synthesizer", words=SYNTH_WORDS), ["flower", None, "point", "triangle", None],
+                   rng, SYNTH_WORDS)
+        assert exp.speech.shape == (5, 3) and np.all(np.isfinite(exp.speech))
+        assert exp.demonstration_sounds[1].word not in SYNTH_WORDS
         assert sorted(_cluster_words(exp)) == sorted(SYNTH_WORDS)
         rates.append(_identification(exp, SYNTH_WORDS, 20, rng, with_separability=True))
         json.dumps(exp.description())
     return tuple(rates)
 
 
-def test_synth_experiment_identifies_words():
-    rates = [r for r, _ in _synth_rates()]
-    assert np.mean(rates) >= 0.75, rates  # measured 1.0 over these 3 seeds
-
-
+@pytest.mark.slow
 def test_synth_experiment_reaches_target():
     assert np.mean([r for r, _ in _synth_rates()]) >= 0.95
 
 
+@pytest.mark.slow
 def test_synth_speech_vectors_separate_words():
-    # d' of each trigger word on its own prototype dimension against the other
-    # trigger words; the flat exp(-d / median) measured ~3, softmax ~6.
+    # d' of each trigger word on its own prototype dimension against the other trigger words
     dprimes = [d for _, d in _synth_rates()]
     assert np.mean(dprimes) >= 4.0, dprimes
 
@@ -156,9 +156,9 @@ def test_random_words_of_the_demonstrations_do_not_repeat_before_all_are_used(tm
         words = src.random_other_words(["1", "5", "9"], 8, rng)
         assert len(words) == 8 and not set(words) & {"1", "5", "9"}
         assert len(set(words[:7])) == 7  # a full round of the 7 other words before any repeats
-    exp = hear_experiment(src, ["1", None, None, None, None, None, None, None, None], n_environment=3, k=1,
-                          rng=np.random.default_rng(0), trigger_words=["1"])
-    heard = [s.word for s in exp.demo_sounds[1:]]
+    exp = hear(src, ["1", None, None, None, None, None, None, None, None], np.random.default_rng(0), ["1"],
+               n_environment=3, k=1)
+    heard = [s.word for s in exp.demonstration_sounds[1:]]
     assert len(set(heard)) == 8  # 9 other words: eight different ones
     assert src.random_other_words(["1"], 0, rng) == []
     with pytest.raises(ValueError, match="no word other than"):
@@ -208,18 +208,15 @@ def test_fsdd_parsing_and_no_reuse(fsdd):
     assert src.description()["kind"] == "directory"
 
 
+@pytest.mark.slow
 def test_fsdd_held_out_speakers_identify_words(fsdd):
-    # measured 0.969 (1.0, 0.960, 0.947) on these seeds, 0.972 over seeds 0-7,
-    # with the environment clustered on power-law cepstra and the relative
-    # energy contour and PLP cepstra in the encoding features (docs/speech.md;
-    # 0.973 and 0.975 without the PLP cepstra)
     rates = []
     for seed in range(3):
         rng = np.random.default_rng(seed)
         src = WavDirectorySource(fsdd, prototype_speakers=["jackson", "nicolas"])
-        exp = hear_experiment(src, ["1", None, "5", "9"], rng=rng, trigger_words=["1", "5", "9"])
-        assert all(s.speaker in ("theo", "yweweler") for s in exp.demo_sounds)
-        # no two trigger words on one prototype (measured: none in 16 seeds)
+        exp = hear(src, ["1", None, "5", "9"], rng, ["1", "5", "9"])
+        assert all(s.speaker in ("theo", "yweweler") for s in exp.demonstration_sounds)
+        # no two trigger words on one prototype
         assert sorted(_cluster_words(exp)) == ["1", "5", "9"], _cluster_words(exp)
         json.dumps(exp.description())
         rates.append(_identification(exp, ["1", "5", "9"], 25, rng))

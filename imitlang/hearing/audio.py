@@ -1,26 +1,26 @@
-"""How an experiment hears: audio through MFCC and DTW (the default), or the oracle ablation.
+"""Hearing from waveforms: MFCC trajectories, DTW and k prototypes (paper II-A).
 
-:class:`AudioHearing` wraps :mod:`imitlang.speech`: it samples the
-environment sounds, learns the speech prototypes, and turns every utterance
-(of the demonstrations and of the reproduction scenes) into its static speech
-vector (paper II-A). :func:`make_hearing` builds the hearing that a scenario
-and the command line ask for.
+The learner first samples the sounds of its environment (50), learns k
+prototypes from them (:class:`~imitlang.speech.prototypes.SpeechEncoder`),
+and from then on turns every sound it hears, during a demonstration or in a
+reproduction scene, into its static speech vector: the similarity of the
+sound to each prototype. The sounds come from a speech source
+(:mod:`imitlang.speech.sources`: recordings or the synthesizer); no
+recording is heard twice in one experiment.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+from dataclasses import fields
 
 import numpy as np
 
-from .oracle import OracleHearing
-from .scenario import Scenario
-
-__all__ = ["AudioHearing", "make_hearing"]
+__all__ = ["AudioHearing"]
 
 
 class AudioHearing:
-    """Speech vectors computed from real or synthesized waveforms.
+    """Speech vectors computed from real or synthesized waveforms (implements
+    :class:`~imitlang.hearing.base.Hearing`).
 
     Parameters
     ----------
@@ -30,6 +30,15 @@ class AudioHearing:
         Environment sounds sampled before learning (II-A: 50).
     k : int
         Number of speech prototypes (II-A: 3).
+
+    Attributes
+    ----------
+    encoder : SpeechEncoder or None
+        The prototypes, once :meth:`hear_demonstrations` has learned them.
+    environment : list of Sound
+        The sampled environment sounds, length ``n_environment``.
+    demonstration_sounds : list of Sound
+        The utterance heard during each demonstration.
     """
 
     def __init__(self, source, trigger_words: list[str], n_environment: int = 50, k: int = 3) -> None:
@@ -37,100 +46,89 @@ class AudioHearing:
         self.trigger_words = list(trigger_words)
         self.n_environment = n_environment
         self.k = k
-        self.experiment = None
+        self.encoder = None
+        self.environment: list = []
+        self.demonstration_sounds: list = []
 
     def hear_demonstrations(
         self, words: list[str | None], rng: np.random.Generator, encoder_rng: np.random.Generator | None = None
     ) -> np.ndarray:
         """Sample the environment, learn the prototypes, hear each demonstration.
 
+        Parameters
+        ----------
+        words : list of (str or None), length n_demos
+            Each demonstration's trigger word, or None for "a random word
+            different from the trigger words" (III-A); these are drawn without
+            repeats until every other word of the source has been used
+            (:meth:`~imitlang.speech.sources.SpeechSource.random_other_words`).
+        rng : numpy.random.Generator
+            Draws the environment sample and the utterances.
+        encoder_rng : numpy.random.Generator, optional
+            Draws the clustering's initialisations (``rng`` when None). A stream
+            of its own lets a learner in another process, given the same
+            environment sounds and seed, find the same prototypes.
+
         Returns
         -------
         speech : array, shape (n_demos, k)
         """
-        from .speech.pipeline import hear_experiment
+        from ..speech.prototypes import SpeechEncoder
 
-        self.experiment = hear_experiment(
-            self.source, words, n_environment=self.n_environment, k=self.k, rng=rng,
-            trigger_words=self.trigger_words, encoder_rng=encoder_rng,
-        )
-        return self.experiment.demo_speech
+        words = list(words)
+        for w in words:
+            if w is not None and w not in self.trigger_words:
+                raise ValueError(f"demonstration word {w!r} is not one of the trigger words {self.trigger_words}")
+        self.environment = self.source.environment_sample(self.n_environment, self.trigger_words, rng)
+        self.encoder = SpeechEncoder(k=self.k, **dict(self.source.encoder_options))
+        self.encoder.fit(self.environment, rng if encoder_rng is None else encoder_rng)
+        others = iter(self.source.random_other_words(self.trigger_words, words.count(None), rng))
+        self.demonstration_sounds = [self.utter(next(others) if w is None else w, rng) for w in words]
+        return self.encoder.encode_many(self.demonstration_sounds)
 
-    def _experiment(self):
-        if self.experiment is None:
+    def _fitted_encoder(self):
+        if self.encoder is None:
             raise RuntimeError("hear_demonstrations must come first: it learns the speech prototypes")
-        return self.experiment
+        return self.encoder
+
+    def utter(self, word: str | None, rng: np.random.Generator):
+        """A new utterance of ``word``, or of a random non-trigger word for None."""
+        if word is None:
+            word = self.source.random_other_word(self.trigger_words, rng)
+        return self.source.utterance(word, rng)
 
     def hear(self, word: str | None, rng: np.random.Generator):
-        """A new utterance of ``word`` (None: another word) and its speech vector, shape (k,)."""
-        return self._experiment().hear(word, rng)
+        """A new utterance for a reproduction scene, never heard before, and its vector, shape (k,)."""
+        encoder = self._fitted_encoder()
+        sound = self.utter(word, rng)
+        return sound, encoder.encode(sound)
 
     @property
     def environment_sounds(self) -> list:
         """The sampled environment sounds the prototypes were learned from."""
-        return list(self._experiment().environment)
-
-    @property
-    def demonstration_sounds(self) -> list:
-        """The utterance heard during each demonstration."""
-        return list(self._experiment().demo_sounds)
+        self._fitted_encoder()
+        return list(self.environment)
 
     @property
     def encoder_settings(self) -> dict:
-        """Everything a :class:`~imitlang.speech.prototypes.SpeechEncoder` needs to learn the
-        same prototypes from the same environment sounds."""
-        from dataclasses import fields
-
-        encoder = self._experiment().encoder
+        """What a :class:`~imitlang.speech.prototypes.SpeechEncoder` needs to learn the same
+        prototypes from the same environment sounds."""
+        encoder = self._fitted_encoder()
         return {f.name: getattr(encoder, f.name) for f in fields(encoder)}
 
     def description(self) -> dict:
-        if self.experiment is not None:
-            return {"kind": "audio", **self.experiment.description()}
-        return {"kind": "audio", "source": self.source.description()}
-
-
-def make_hearing(
-    scenario: Scenario,
-    speech: str = "audio",
-    speech_dir: str | Path | None = None,
-    prototype_speakers: list[str] | None = None,
-):
-    """The hearing for an experiment.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        Its trigger words, and its ``speech`` section for the source.
-    speech : {"audio", "oracle"}
-        ``oracle`` is the label-derived ablation.
-    speech_dir : path, optional
-        Take every sound from this directory of WAV recordings instead of the
-        scenario's source.
-    prototype_speakers : list of str, optional
-        Learn the prototypes only from these speakers (of a directory source);
-        utterances then come from the others.
-    """
-    if speech == "oracle":
-        return OracleHearing(scenario.trigger_words)
-    if speech != "audio":
-        raise ValueError(f"--speech must be 'audio' or 'oracle', not {speech!r}")
-    from .speech.pipeline import make_source
-
-    spec = scenario.speech
-    directory = speech_dir if speech_dir is not None else (spec.directory if spec.kind == "directory" else None)
-    if spec.kind == "oracle" and directory is None:
-        return OracleHearing(scenario.trigger_words)
-    if directory is not None:
-        options = {"path": str(directory)}
-        if prototype_speakers:
-            options["prototype_speakers"] = list(prototype_speakers)
-        source = make_source("directory", **options)
-        missing = [w for w in scenario.trigger_words if w not in source.words()]
-        if missing:
-            raise ValueError(
-                f"trigger words {missing} have no recordings in {directory}; the words there are {sorted(source.words())}"
-            )
-    else:
-        source = make_source("synthesizer")
-    return AudioHearing(source, scenario.trigger_words, spec.environment_sounds, spec.prototypes)
+        """The results' ``speech`` field: source, encoder, environment make-up, prototypes."""
+        if self.encoder is None:
+            return {"kind": "audio", "source": self.source.description()}
+        encoder = self.encoder
+        env_words = [s.word for s in self.environment]
+        return {
+            "kind": "audio",
+            "source": self.source.description(),
+            "k": encoder.k,
+            **encoder.description(),
+            "trigger_words": list(self.trigger_words),
+            "n_environment": len(self.environment),
+            "environment_words": {str(w): env_words.count(w) for w in sorted(set(env_words), key=str)},
+            "prototype_medoid_words": [s.word for s in encoder.prototype_sounds_],
+        }

@@ -2,7 +2,8 @@
 
 Paper section II-A: sounds are MFCC trajectories; k prototypes are found by
 clustering sampled environment sounds with DTW as the distance; a sound's
-static speech vector is its similarity to each prototype.
+static speech vector is its similarity to each prototype. How an experiment
+uses these is :mod:`imitlang.hearing`.
 
 Importing this package sets ``NUMBA_CACHE_DIR`` to
 ``~/.cache/imitlang/numba`` when it is unset, so that librosa's numba
@@ -28,16 +29,14 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 from .mfcc import mfcc_trajectory, plp_trajectory  # noqa: E402
 from .dtw import dtw_distance, pairwise_dtw, dtw_to_many  # noqa: E402
-from .prototypes import (SpeechEncoder, kmedoids, similarity, softmax_similarity,  # noqa: E402
-                         spectral_clusters)
+from .prototypes import SpeechEncoder, kmedoids, softmax_similarity, spectral_clusters  # noqa: E402
 from .sound import Sound, make_silence  # noqa: E402
-from .sources import SpeechSource, SynthesizerSource, WavDirectorySource, ORDINARY_WORDS  # noqa: E402
-from .pipeline import SpeechExperiment, hear_experiment, make_source  # noqa: E402
+from .sources import (ORDINARY_WORDS, SpeechSource, SynthesizerSource, WavDirectorySource,  # noqa: E402
+                      make_source)
 
 __all__ = [
     "mfcc_trajectory", "plp_trajectory", "dtw_distance", "pairwise_dtw", "dtw_to_many",
-    "SpeechEncoder", "kmedoids", "spectral_clusters", "similarity", "softmax_similarity",
+    "SpeechEncoder", "kmedoids", "spectral_clusters", "softmax_similarity",
     "Sound", "make_silence",
-    "SpeechSource", "SynthesizerSource", "WavDirectorySource", "ORDINARY_WORDS",
-    "SpeechExperiment", "hear_experiment", "make_source",
+    "SpeechSource", "SynthesizerSource", "WavDirectorySource", "ORDINARY_WORDS", "make_source",
 ]

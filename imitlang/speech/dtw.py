@@ -9,11 +9,19 @@ frame-to-frame distance, 0 for a trajectory with itself, symmetric, and
 comparable between short and long sounds.
 
 Why not the unweighted pattern normalised by path length: it lets the path
-linger in cheap regions; on FSDD (prototypes from two speakers, words of two
-others) it identified 0.78 of the words against 0.95 with this pattern.
+linger in cheap regions, so that two different words that share a long
+stretch of similar frames look alike (docs/speech.md measures both).
 
 The accumulation and backtracking run in ``librosa.sequence.dtw`` (numba);
 librosa is imported lazily.
+
+References
+----------
+.. [1] Sakoe, H., Chiba, S. (1978). Dynamic programming algorithm
+   optimization for spoken word recognition. IEEE Transactions on ASSP 26(1).
+.. [2] Petitjean, F., Ketterlin, A., Gancarski, P. (2011). A global averaging
+   method for dynamic time warping, with applications to clustering. Pattern
+   Recognition 44(3).
 """
 
 import numpy as np

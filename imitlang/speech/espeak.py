@@ -8,17 +8,17 @@ is not thread-safe, so every call goes through one lock.
 Determinism. espeak-ng keeps synthesis state from one call to the next in
 function-static variables that no API call resets: the pitch-flutter phase
 (``Flutter_ix`` in ``wavegen.c``, advanced every 64 samples and never reset),
-the voice-roughness cycle counter and the automatic gain. Measured: "flower",
-voice en+m3, rate 160, pitch 50 synthesized five times in one process gave
-9700, 9704, 9713, 9704 and 9711 samples; ``espeak_ng_SetRandSeed`` and
-``espeak_Terminate`` + ``espeak_Initialize`` change nothing. The output is
-therefore a function of everything synthesized before in the process.
+the voice-roughness cycle counter and the automatic gain: the same word
+synthesized twice in one process gives waves of different lengths, and
+neither ``espeak_ng_SetRandSeed`` nor ``espeak_Terminate`` +
+``espeak_Initialize`` resets them. The output is therefore a function of
+everything synthesized before in the process.
 
 So the process initialises espeak-ng once and never synthesizes itself:
 each call forks a child (POSIX), which synthesizes from that same initial
 state, sends the samples through a pipe and exits. Every call with the same
 text and settings then gives the same samples, bit for bit, in any process
-and whatever came before (about 20 ms a call, ~5 ms of which is the fork).
+and whatever came before, at the cost of a fork per call.
 Where ``os.fork`` is unavailable (Windows) synthesis runs in-process and is
 not bit-reproducible (:data:`DETERMINISTIC` is then False).
 """

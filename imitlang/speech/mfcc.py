@@ -12,14 +12,9 @@ The trajectory is made speaker- and loudness-independent by
 * dropping c0 (overall log energy), so loudness does not matter.
 
 * normalising each coefficient to zero mean and unit variance over the
-  utterance (CMVN).
-
-CMVN was chosen by measuring the whole unsupervised pipeline (50
-environment sounds -> k-medoids -> nearest prototype, 4 seeds): synthesized
-speech 0.95 with CMVN, 0.84 with mean normalisation only, 0.75 with none;
-FSDD held-out speakers 0.63 with CMVN, 0.44 mean only, 0.77 none. The
-synthesizer is the default source, so CMVN is the default; see
-docs/speech.md for the open FSDD gap.
+  utterance (CMVN), by default; the recorded-speech encoder standardises
+  over the environment instead
+  (:class:`~imitlang.speech.prototypes.SpeechEncoder` ``normalise``).
 
 :func:`plp_trajectory` gives, frame for frame, the cepstra of a low-order
 all-pole model of the same mel band powers (perceptual linear prediction,
@@ -32,6 +27,16 @@ near-zero wave gives a valid trajectory of at least :data:`MIN_FRAMES` frames
 (all zeros for digital silence).
 
 librosa is imported lazily, on the first call.
+
+References
+----------
+.. [1] Davis, S., Mermelstein, P. (1980). Comparison of parametric
+   representations for monosyllabic word recognition in continuously spoken
+   sentences. IEEE Transactions on ASSP 28(4).
+.. [2] Hermansky, H. (1990). Perceptual linear predictive (PLP) analysis of
+   speech. Journal of the Acoustical Society of America 87(4).
+.. [3] Boll, S. (1979). Suppression of acoustic noise in speech using spectral
+   subtraction. IEEE Transactions on ASSP 27(2).
 """
 
 import numpy as np

@@ -1,36 +1,42 @@
-"""Speech prototypes: k-medoids with DTW, and the static speech vector.
+"""Speech prototypes and the static speech vector (paper II-A).
 
-"k-means with DTW" (paper II-A) has no plain mean for sequences of
-different lengths; its exact form is k-medoids: the clusters are found by
-k-medoids over the DTW distance matrix, each cluster's medoid being the
-sampled sound with the least total DTW distance to its cluster.
+The learner samples sounds of its environment, clusters them into k groups
+with DTW as the distance ("a k-means algorithm where the similarity measure
+between two speech sounds is Dynamic Time Warping"), and keeps one prototype
+per cluster; a sound's static speech vector is its similarity to each
+prototype.
 
-The prototype of a cluster is then, by default, the DTW barycentre (DBA,
-the "mean" of k-means under DTW) of the cluster's sounds, started from the
-medoid (``prototype="barycenter"``); ``prototype="medoid"`` keeps the medoid
-sound itself. Measured on FSDD (environment from speakers jackson+nicolas,
-utterances of theo+yweweler), the barycentre identified the word of 0.93 of
-the utterances against 0.84 for the medoid: one speaker's single recording
-is a poor template for another speaker, an average over the cluster is not.
+* Clustering: spectral clustering of the DTW distances on their
+  k-nearest-neighbour graph (:func:`spectral_clusters`). k-means needs a mean,
+  which sequences of different lengths do not have; k-medoids
+  (:func:`kmedoids`) is its exact form on a distance matrix, but its lowest
+  total cost can be a partition by who speaks (one speaker's words lie close
+  together) where the same word of two speakers is linked by chains of near
+  neighbours, which the spectral partition follows.
+* Prototype: the DTW barycentre of each cluster's sounds (DBA, Petitjean et
+  al. 2011, :func:`~imitlang.speech.dtw.dtw_barycenter`), the "mean" of
+  k-means under DTW, started from the cluster's medoid: one speaker's single
+  recording is a poor template for another speaker, an average over the
+  cluster is not.
+* Similarity: ``s_j = softmax_j(-d_j / T)`` with ``d_j`` the DTW distance to
+  prototype j and ``T`` a fraction of the median DTW distance between two
+  environment sounds (:func:`softmax_similarity`). The paper gives no
+  formula; this one is monotone in ``d_j``, bounded in (0, 1] (a very far
+  sound such as silence cannot dominate a Gaussian relevance score), and
+  unit-free; being relative to the other prototypes it removes what makes an
+  utterance far from every prototype (speaker, loudness, rate).
 
-The static speech vector of a sound is its similarity to each prototype.
-By default (``similarity="softmax"``)
+``docs/speech.md`` gives the measured effect of each choice.
 
-    s_j = exp(-d_j / T) / sum_l exp(-d_l / T),   T = 0.1 * scale,
-
-with d_j the DTW distance to prototype j and ``scale`` the median DTW
-distance between two environment sounds. Why: it is still a similarity to
-each prototype, monotone in d_j and bounded in (0, 1] (a very far sound such
-as silence cannot dominate a Gaussian relevance score), unit-free through
-``scale``; being relative to the other prototypes it removes what makes an
-utterance far from *every* prototype (speaker, loudness, rate), which is
-most of the within-word spread of the plain ``exp(-d_j / scale)``
-(``similarity="exp"``: flat, "typical distance" maps to exp(-1) = 0.37 and
-the matching dimension of a trigger word differs little from the others).
-Measured (docs/speech.md): d' of a trigger word's own dimension against the
-other trigger words 1.4 -> 3.0 (FSDD) and 3.3 -> 6.0 (synthesizer); words
-that are not trigger words spread over the simplex (their spread exceeds a
-trigger word's), so a task with random speech sees no consistent speech.
+References
+----------
+.. [1] Ng, A., Jordan, M., Weiss, Y. (2002). On spectral clustering: analysis
+   and an algorithm. NIPS 14.
+.. [2] Zelnik-Manor, L., Perona, P. (2004). Self-tuning spectral clustering.
+   NIPS 17.
+.. [3] Petitjean, F., Ketterlin, A., Gancarski, P. (2011). A global averaging
+   method for dynamic time warping, with applications to clustering. Pattern
+   Recognition 44(3).
 """
 
 from dataclasses import dataclass
@@ -171,9 +177,14 @@ def spectral_clusters(distances, k=3, *, rng, n_neighbors=10, n_restarts=10):
     Why, rather than k-medoids' lowest total cost: a partition by "who
     speaks" can cost less than one by word (one speaker's words are close to
     each other, far from the other speaker's), whereas the same word of two
-    speakers is linked through chains of near neighbours. Measured on FSDD
-    held-out speakers (8 seeds) 0.85 against 0.78, synthesizer 0.996 against
-    0.95 (docs/speech.md).
+    speakers is linked through chains of near neighbours.
+
+    Why not ``sklearn.cluster.spectral_clustering`` on the same affinity: its
+    k-means runs on the degree-scaled eigenvectors without the unit-length
+    rows of Ng, Jordan and Weiss, and none of its label assignments
+    ("kmeans", "discretize", "cluster_qr") clusters the environments of the
+    synthesizer and of recorded speech as purely as this one
+    (``tools/cluster_purity.py``, docs/speech.md).
 
     Parameters
     ----------
@@ -222,21 +233,6 @@ def spectral_clusters(distances, k=3, *, rng, n_neighbors=10, n_restarts=10):
     return medoids[order], relabel[labels]
 
 
-def similarity(distances, scale):
-    """Similarity exp(-d / scale).
-
-    Parameters
-    ----------
-    distances : array, shape (...)
-    scale : float, > 0
-
-    Returns
-    -------
-    similarity : array, shape (...), values in (0, 1]
-    """
-    return np.exp(-np.asarray(distances, dtype=np.float64) / scale)
-
-
 SOFTMAX_FLOOR = 1e-6
 """Smallest softmax similarity (keeps every component > 0, e.g. for silence)."""
 
@@ -267,6 +263,14 @@ def softmax_similarity(distances, temperature):
 class SpeechEncoder:
     """Learns k prototype sounds and encodes sounds as (k,) similarity vectors.
 
+    The encoding features of a frame are the MFCCs (c0 left out), optionally
+    followed by PLP cepstra and by the relative energy contour; the
+    environment is clustered on these or on separate clustering features
+    (``cluster_features``); each prototype is the DTW barycentre of its
+    cluster and the vector is the softmax similarity to the prototypes (see
+    the module docstring). A speech source states the settings that suit its
+    sounds (``encoder_options`` of :mod:`imitlang.speech.sources`).
+
     Parameters
     ----------
     k : int, default 3
@@ -274,76 +278,54 @@ class SpeechEncoder:
     n_mfcc : int, default 13
     n_mels : int, default 40
     normalise : {"utterance", "environment"}, default "utterance"
-        "utterance": per-utterance CMVN (best on synthesized speech, 0.99).
-        "environment": no per-utterance normalisation; each coefficient is
-        standardised by its mean and deviation over all frames of the fitted
-        environment sample (best on recorded FSDD speech, see docs/speech.md:
-        per-utterance mean removal erases the vowel colour that tells short
-        words apart).
+        "utterance": per-utterance CMVN. "environment": no per-utterance
+        normalisation; each coefficient is standardised by its mean and
+        deviation over all frames of the fitted environment sample, which
+        keeps the vowel colour that per-utterance mean removal erases and that
+        tells short words apart.
     n_restarts : int, default 10
-        k-medoids restarts.
-    prototype : {"barycenter", "medoid"}, default "barycenter"
-        Prototype of a cluster: DTW barycentre of its sounds (started at the
-        medoid) or the medoid sound itself.
+        Restarts of the k-means of the spectral clustering.
     n_dba_iter : int, default 3
         DTW barycentre iterations.
-    clustering : {"spectral", "kmedoids"}, default "spectral"
-        How the environment is partitioned: :func:`spectral_clusters` on the
-        k-nearest-neighbour graph of the DTW distances, or :func:`kmedoids`.
     n_neighbors : int, default 10
         Neighbourhood of the spectral clustering.
-    similarity : {"softmax", "exp"}, default "softmax"
-        :func:`softmax_similarity` with temperature ``temperature * scale_``,
-        or :func:`similarity` ``exp(-d / scale_)``.
     temperature : float, default 0.1
         Softmax temperature as a fraction of ``scale_``.
     cluster_features : {"same", "power"}, default "same"
-        Features of the DTW distances the environment is *clustered* on.
-        "same": the encoding features above. "power": separate clustering
-        features, ``n_mfcc`` cepstra of the ``n_mels`` mel band powers
-        compressed by ``power ** cluster_power`` (instead of the log) with
-        per-utterance CMVN; the prototypes (DBA barycentres, started at the
-        cluster medoids) and every encoding still use the encoding features,
-        so encoding costs the same. Why: on recorded speech the clusters of
-        the encoding features split partly by speaker (same word across two
-        speakers is farther than two words of one speaker); the compressed,
-        per-utterance normalised cepstra link the same word of different
-        speakers (FSDD held-out speakers, 8 seeds, 300 utterances each:
-        0.85 -> 0.96, as good as clustering by the true words, 0.964; see
-        docs/speech.md). Per-utterance CMVN alone (log compression) clusters
-        to 0.88, exponent 1/3 0.93, 0.1-0.2 0.95-0.96. Costs a second
-        pairwise DTW matrix at ``fit`` only.
+        Features of the DTW distances the environment is clustered on.
+        "same": the encoding features. "power": ``n_mfcc`` cepstra of the mel
+        band powers compressed by ``power ** cluster_power`` instead of the log,
+        with per-utterance CMVN. On recorded speech the encoding features'
+        clusters split partly by speaker (the same word of two speakers lies
+        farther apart than two words of one speaker); the compressed,
+        normalised cepstra weigh the quiet bands and the noise floor less and
+        link the same word across speakers. The prototypes and every encoding
+        still use the encoding features, so this costs a second pairwise DTW
+        matrix at ``fit`` only.
     cluster_power : float, default 0.2
         Exponent of the "power" clustering features, in (0, 1].
     energy_weight : float, default 0.0
-        When > 0, the encoding features get one more coefficient, each
-        frame's log energy relative to the utterance's loudest frame
-        (``mfcc_trajectory(relative_energy=True)``), normalised like the
-        others and then multiplied by this weight (its share of the DTW
-        frame cost). The energy contour tells e.g. a weak fricative onset
-        ("five") from a voiced nasal one ("nine"), which c1.. alone confuse
-        across speakers. Measured on FSDD held-out speakers with the "power"
-        clustering (16 seeds x 300 utterances): 0.960 without, 0.963 / 0.965
-        / 0.964 / 0.964 with weights 0.3 / 0.5 / 0.7 / 1.0. 0 (default)
-        keeps the plain c1.. cepstra. Not used by the clustering features.
+        When > 0, one more encoding coefficient: each frame's log energy
+        relative to the utterance's loudest frame
+        (``mfcc_trajectory(relative_energy=True)``), normalised like the others
+        and multiplied by this weight, its share of the DTW frame cost. The
+        energy contour tells a weak fricative onset from a voiced nasal one,
+        which c1.. alone confuse across speakers.
     plp_order : int, default 0
         When > 0, each encoding frame also gets ``n_mfcc`` PLP cepstra
         (:func:`~imitlang.speech.mfcc.plp_trajectory`: the utterance's noise
-        floor subtracted, cube-root loudness, an all-pole model of this
-        order), normalised like the MFCCs, between them and the energy
-        contour: one DTW alignment over both. The low-order all-pole model
-        keeps the formant pattern and smooths away speaker detail; the noise
-        subtraction evens out recordings with a high noise floor (FSDD's
-        "nicolas", 16 dB from his loudest frame to his quietest, against
-        20-38 dB for the others). 0 (default) keeps the MFCCs alone.
-        Measured on FSDD in docs/speech.md ("PLP features").
+        floor subtracted, cube-root loudness, an all-pole model of this order),
+        normalised like the MFCCs, between them and the energy contour, so that
+        one DTW alignment covers both. The low-order all-pole model keeps the
+        formant pattern and smooths away speaker detail (Hermansky 1990); the
+        noise subtraction evens out recordings with a high noise floor.
 
-    Attributes (after ``fit``)
-    --------------------------
-    prototypes_ : list of k arrays, each (n_frames_j, n_mfcc)
-        MFCC trajectories of the prototypes (barycentres or medoids).
+    Attributes
+    ----------
+    prototypes_ : list of k arrays, each (n_frames_j, n_dims)
+        Encoding trajectories of the prototypes (the barycentres).
     prototype_sounds_ : list of k Sound
-        The medoid sounds.
+        The medoid sound of each cluster.
     prototype_indices_ : array, shape (k,)
         Index of each medoid in the fitted sample.
     labels_ : array, shape (n_sounds,)
@@ -362,11 +344,8 @@ class SpeechEncoder:
     n_mels: int = 40
     normalise: str = "utterance"
     n_restarts: int = 10
-    prototype: str = "barycenter"
     n_dba_iter: int = 3
-    clustering: str = "spectral"
     n_neighbors: int = 10
-    similarity: str = "softmax"
     temperature: float = 0.1
     cluster_features: str = "same"
     cluster_power: float = 0.2
@@ -382,16 +361,10 @@ class SpeechEncoder:
             raise ValueError(f"cluster_features must be 'same' or 'power', got {self.cluster_features!r}")
         if not 0 < float(self.cluster_power) <= 1:
             raise ValueError(f"cluster_power must be in (0, 1], got {self.cluster_power}")
-        if self.clustering not in ("spectral", "kmedoids"):
-            raise ValueError(f"clustering must be 'spectral' or 'kmedoids', got {self.clustering!r}")
-        if self.similarity not in ("softmax", "exp"):
-            raise ValueError(f"similarity must be 'softmax' or 'exp', got {self.similarity!r}")
         if not float(self.temperature) > 0:
             raise ValueError(f"temperature must be > 0, got {self.temperature}")
         if self.normalise not in ("environment", "utterance"):
             raise ValueError(f"normalise must be 'environment' or 'utterance', got {self.normalise!r}")
-        if self.prototype not in ("barycenter", "medoid"):
-            raise ValueError(f"prototype must be 'barycenter' or 'medoid', got {self.prototype!r}")
         if int(self.k) < 1:
             raise ValueError(f"k must be >= 1, got {self.k}")
 
@@ -418,7 +391,7 @@ class SpeechEncoder:
                                compression=float(self.cluster_power))
 
     def trajectory(self, sound):
-        """Encoding trajectory of a :class:`~imitlang.speech.sources.Sound`, shape (n_frames, n_dims):
+        """Encoding trajectory of a :class:`~imitlang.speech.sound.Sound`, shape (n_frames, n_dims):
         ``n_mfcc`` MFCCs, ``n_mfcc`` PLP cepstra when ``plp_order > 0``, the energy contour when
         ``energy_weight > 0``.
 
@@ -440,7 +413,7 @@ class SpeechEncoder:
         ----------
         sounds : sequence of Sound, length n >= k
         rng : numpy.random.Generator, optional
-            For the k-medoids initialisations; ``None`` means
+            For the clustering's initialisations; ``None`` means
             ``numpy.random.default_rng(0)`` (deterministic).
 
         Returns
@@ -468,11 +441,8 @@ class SpeechEncoder:
             dc = pairwise_dtw([self._cluster_trajectory(s) for s in sounds])
         else:
             dc = d
-        if self.clustering == "spectral":
-            medoids, labels = spectral_clusters(dc, self.k, rng=rng, n_neighbors=self.n_neighbors,
-                                                n_restarts=self.n_restarts)
-        else:
-            medoids, labels, _ = kmedoids(dc, self.k, rng=rng, n_restarts=self.n_restarts)
+        medoids, labels = spectral_clusters(dc, self.k, rng=rng, n_neighbors=self.n_neighbors,
+                                            n_restarts=self.n_restarts)
         off = d[np.triu_indices(len(sounds), 1)]
         scale = float(np.median(off)) if off.size else 0.0
         self.scale_ = scale if scale > 0 else 1.0
@@ -480,13 +450,9 @@ class SpeechEncoder:
         self.cluster_distances_ = dc
         self.prototype_indices_ = medoids
         self.labels_ = labels
-        if self.prototype == "medoid":
-            self.prototypes_ = [trajectories[i] for i in medoids]
-        else:
-            self.prototypes_ = [
-                dtw_barycenter([trajectories[i] for i in np.flatnonzero(labels == c)],
-                               trajectories[m], self.n_dba_iter)
-                for c, m in enumerate(medoids)]
+        self.prototypes_ = [
+            dtw_barycenter([trajectories[i] for i in np.flatnonzero(labels == c)], trajectories[m], self.n_dba_iter)
+            for c, m in enumerate(medoids)]
         self.prototype_sounds_ = [sounds[i] for i in medoids]
         return self
 
@@ -509,13 +475,10 @@ class SpeechEncoder:
         Returns
         -------
         vector : array, shape (k,)
-            Similarity to each prototype j, in (0, 1]: softmax of
-            ``-d_j / (temperature * scale_)`` (default) or ``exp(-d_j / scale_)``.
+            Softmax similarity to each prototype, in (0, 1]: of
+            ``-d_j / (temperature * scale_)``.
         """
-        d = self.distances(sound)
-        if self.similarity == "softmax":
-            return softmax_similarity(d, self.temperature * self.scale_)
-        return similarity(d, self.scale_)
+        return softmax_similarity(self.distances(sound), self.temperature * self.scale_)
 
     def encode_many(self, sounds):
         """Static speech vectors, shape (n_sounds, k)."""
@@ -528,3 +491,17 @@ class SpeechEncoder:
     def nearest_prototype(self, sound):
         """Index (0..k-1) of the most similar prototype."""
         return int(np.argmin(self.distances(sound)))
+
+    def description(self):
+        """JSON-able account of how the encoder hears (part of the results' ``speech`` field)."""
+        return {
+            "prototype": "barycenter",
+            "similarity": "softmax(-dtw / (temperature * scale))",
+            "temperature": self.temperature,
+            "clustering": "spectral",
+            "cluster_features": (self.cluster_features if self.cluster_features == "same"
+                                 else f"power-law cepstra (exponent {self.cluster_power}), CMVN"),
+            "features": {"n_mfcc": self.n_mfcc, "n_mels": self.n_mels, "normalise": self.normalise,
+                         "energy_weight": self.energy_weight, "plp_order": self.plp_order},
+            "scale": getattr(self, "scale_", None),
+        }

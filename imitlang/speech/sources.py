@@ -36,7 +36,7 @@ from . import espeak
 from .espeak import synthesize
 from .sound import Sound, make_silence, room_noise
 
-__all__ = ["Sound", "SpeechSource", "WavDirectorySource", "SynthesizerSource",
+__all__ = ["Sound", "SpeechSource", "WavDirectorySource", "SynthesizerSource", "make_source",
            "ORDINARY_WORDS", "TRIGGER_FRACTION", "SILENCE_FRACTION"]
 
 TRIGGER_FRACTION = 0.82
@@ -137,11 +137,10 @@ class SpeechSource:
     def random_other_words(self, trigger_words, n, rng):
         """``n`` random words different from the trigger words, none repeated before all are used.
 
-        Successive random permutations of :meth:`other_words`: with 7 other
-        words (FSDD digits besides three trigger words) eight draws repeat one
-        word once, where four independent draws give a task the same
-        "random" word four times with probability 1/343 (a repeat: 0.65),
-        which then looks like a trigger word.
+        Successive random permutations of :meth:`other_words`. With few other
+        words, independent draws would now and then give one task the same
+        "random" word in every demonstration, which then is its trigger word
+        as far as anyone can tell.
 
         Returns
         -------
@@ -275,18 +274,11 @@ class WavDirectorySource(SpeechSource):
 
     encoder_options = {"n_mfcc": 8, "n_mels": 24, "normalise": "environment", "cluster_features": "power",
                        "cluster_power": 0.1, "energy_weight": 0.5, "plp_order": 5}
-    """Recorded speech: 8 MFCC over 24 mel bands, environment-level standardisation
-    (FSDD held-out speakers 0.80 against 0.63 with per-utterance CMVN, 8 seeds);
-    the environment clustered on power-law cepstra with per-utterance CMVN
-    (``cluster_features="power"``: 0.85 -> 0.96, 8 seeds), exponent 0.1: with
-    all four FSDD speakers in the environment the clusters' word purity is
-    0.94 against 0.89 at 0.2 (20 seeds; two speakers: 0.996 for both) and the
-    learner's selection 94.9 % against 92.4 % (docs/speech.md); plus the
-    relative energy contour, weight 0.5 (``energy_weight``: 0.960 -> 0.965
-    over 16 seeds; test harness seeds 0-7 0.965 -> 0.975); plus 8 PLP cepstra of a
-    5-pole model on noise-subtracted bands (``plp_order``: with four FSDD speakers
-    in the environment, the learner's selection 96.0 % -> 98.5 % on seeds 0-9 and
-    96.7 % -> 97.9 % over seeds 0-59, docs/speech.md)."""
+    """Recorded speech: 8 MFCCs over 24 mel bands standardised over the environment
+    (per-utterance CMVN erases the vowel colour that tells short words of different
+    speakers apart), the environment clustered on power-law cepstra (exponent 0.1),
+    the relative energy contour and 5-pole PLP cepstra of noise-subtracted bands
+    (:class:`~imitlang.speech.prototypes.SpeechEncoder`; measured in docs/speech.md)."""
 
     def __init__(self, path, mapping_file=None, prototype_speakers=None, utterance_speakers=None):
         self.path = Path(path)
@@ -431,11 +423,8 @@ class SynthesizerSource(SpeechSource):
     """
 
     encoder_options = {"energy_weight": 0.5}
-    """Synthesized speech: the encoding's defaults plus the relative energy
-    contour (``energy_weight=0.5``): measured with the learner on cached
-    experiments, word identification 0.985 -> 0.992 (seeds 0-19) and selection
-    in the perfectly grouped seeds 374/380 -> 376/380 (seeds 0-19) and
-    395/400 -> 396/400 (seeds 100-119), see docs/speech.md."""
+    """Synthesized speech: the encoder's defaults (per-utterance CMVN) plus the relative
+    energy contour (measured in docs/speech.md)."""
 
     def __init__(self, words=(), voices=DEFAULT_VOICES, rate_range=(130, 200),
                  pitch_range=(30, 70), intonation_range=(30, 70), gain_db_range=(-6.0, 0.0),
@@ -538,3 +527,26 @@ class SynthesizerSource(SpeechSource):
             "environment": {"trigger_fraction": TRIGGER_FRACTION,
                             "silence_fraction": SILENCE_FRACTION},
         }
+
+
+def make_source(kind, **options):
+    """Build a speech source.
+
+    Parameters
+    ----------
+    kind : {"synthesizer", "directory"}
+    **options
+        Keyword arguments of :class:`SynthesizerSource` or
+        :class:`WavDirectorySource` (``path`` is required for "directory").
+
+    Returns
+    -------
+    source : SynthesizerSource or WavDirectorySource
+    """
+    if kind == "synthesizer":
+        return SynthesizerSource(**options)
+    if kind == "directory":
+        if "path" not in options:
+            raise ValueError("a 'directory' speech source needs a 'path' option")
+        return WavDirectorySource(**options)
+    raise ValueError(f"unknown speech source kind {kind!r}; expected 'synthesizer' or 'directory'")

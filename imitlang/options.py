@@ -1,0 +1,85 @@
+"""The experiment's command-line options, shared by ``evaluate``, ``run`` and the demonstrator role.
+
+:func:`add_experiment_options` declares them and :func:`experiment_setup`
+turns them into a scenario, a learner configuration and a hearing. Nothing
+here touches the bus or the recordings, so the experiment commands load
+neither Zenoh nor Rerun.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from .scenario import Scenario, load_scenario
+
+__all__ = ["parse_seeds", "non_negative_int", "add_experiment_options", "experiment_setup", "split_list"]
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-19"``, ``"3"`` or ``"0,4,7-9"`` to a list of seeds (a minus sign only makes a range, so
+    every seed is >= 0)."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                if hi < lo:
+                    raise ValueError
+                seeds.extend(range(lo, hi + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds must look like 0-19, 5 or 0,3,7-9; got {text!r}") from None
+    return seeds
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse type: an integer >= 0 (a seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
+
+
+def split_list(text: str | None) -> list[str] | None:
+    """``"a, b,c"`` to ``["a", "b", "c"]`` (None stays None)."""
+    return None if not text else [w.strip() for w in text.split(",") if w.strip()]
+
+
+def add_experiment_options(parser: argparse.ArgumentParser) -> None:
+    """Scenario, variant and speech: the options ``evaluate``, ``run`` and ``demonstrator`` share."""
+    parser.add_argument("--scenario", default="paper2010", help="built-in scenario name or a scenario file")
+    parser.add_argument("--variant", default="default", choices=["default", "paper"],
+                        help="grouping and selection as printed (paper) or as measured best (default)")
+    parser.add_argument("--speech", default="audio", choices=["audio", "oracle"],
+                        help="audio through MFCC and DTW, or the label-derived oracle (an ablation)")
+    parser.add_argument("--speech-dir", default=None, help="take every sound from this directory of WAV files")
+    parser.add_argument("--trigger-words", default=None,
+                        help="comma-separated words replacing the scenario's trigger words, in order")
+    parser.add_argument("--prototype-speakers", default=None,
+                        help="comma-separated speakers of --speech-dir used only for the speech prototypes; "
+                             "utterances come from the other speakers")
+
+
+def experiment_setup(args: argparse.Namespace):
+    """Scenario, learner config and hearing from the options of :func:`add_experiment_options`.
+
+    Returns
+    -------
+    scenario : Scenario
+    config : LearnerConfig
+    hearing : Hearing
+    """
+    from .hearing import make_hearing
+    from .learner import learner_config
+
+    scenario: Scenario = load_scenario(args.scenario)
+    words = split_list(args.trigger_words)
+    if words:
+        scenario = scenario.with_trigger_words(words)
+    hearing = make_hearing(scenario, args.speech, args.speech_dir, split_list(args.prototype_speakers))
+    return scenario, learner_config(args.variant), hearing

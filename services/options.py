@@ -1,0 +1,74 @@
+"""Command-line options of the distributed commands (no Zenoh here, so building the parser loads none).
+
+Each role's options are declared once, here, and used by ``imitlang
+<role>`` and by the launcher that starts the roles.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from imitlang.options import add_experiment_options, non_negative_int
+
+__all__ = ["add_role_options", "add_router_options", "add_learner_options", "add_robot_options",
+           "add_demonstrator_options", "add_status_options", "add_run_options"]
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def add_role_options(parser: argparse.ArgumentParser) -> None:
+    """What every role takes: the router, the run, its recording, its lifetime."""
+    parser.add_argument("--connect", default=DEFAULT_ENDPOINT, help="router endpoint (default %(default)s)")
+    parser.add_argument("--run", dest="run_id", required=True, help="run id: keys live under imitlang/<run>/")
+    parser.add_argument("--record", default=None, help="write this process's Rerun recording to this .rrd")
+    parser.add_argument("--lifetime", type=float, default=900.0,
+                        help="give up and exit after this many seconds (default %(default)s)")
+
+
+def add_router_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--listen", default=DEFAULT_ENDPOINT, help="endpoint to listen on (default %(default)s)")
+    parser.add_argument("--lifetime", type=float, default=None, help="exit after this many seconds (default: never)")
+
+
+def add_learner_options(parser: argparse.ArgumentParser) -> None:
+    add_role_options(parser)
+
+
+def add_robot_options(parser: argparse.ArgumentParser) -> None:
+    add_role_options(parser)
+    parser.add_argument("--resend", type=float, default=1.0,
+                        help="publish the state again after this many s without a command (default %(default)s)")
+    parser.add_argument("--give-up", type=float, default=30.0,
+                        help="end an episode with no command for this long (default %(default)s)")
+
+
+def _add_seed_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="the experiment's seed (default 0)")
+
+
+def add_demonstrator_options(parser: argparse.ArgumentParser) -> None:
+    add_role_options(parser)
+    add_experiment_options(parser)
+    _add_seed_option(parser)
+    parser.add_argument("--json", default=None, help="write the results here (default: none)")
+    parser.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the learner and robot")
+    parser.add_argument("--learn-timeout", type=float, default=300.0)
+    parser.add_argument("--episode-timeout", type=float, default=120.0)
+
+
+def add_status_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--connect", default=DEFAULT_ENDPOINT)
+    parser.add_argument("--run", dest="run_id", required=True)
+    parser.add_argument("--role", default="learner", help="role to ask (default learner; '*' for all)")
+    parser.add_argument("--timeout", type=float, default=5.0)
+    parser.add_argument("--json", action="store_true")
+
+
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    add_experiment_options(parser)
+    _add_seed_option(parser)
+    parser.add_argument("--out", default="recordings", help="folder of <run-id>.rrd and <run-id>.json")
+    parser.add_argument("--run-id", default=None, help="default: seed<N>-<date>-<time>")
+    parser.add_argument("--timeout", type=float, default=600.0, help="stop everything after this many seconds")
+    parser.add_argument("--keep-parts", action="store_true", help="keep each process's own .rrd")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines from the roles")
