@@ -24,7 +24,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from .robot import SimulatedRobot
-from .shapes import laps_traced
+from .shapes import LapCounter, laps_traced
 
 __all__ = ["EPISODE_LAPS", "CHECK_EVERY", "StopRule", "Episode", "Policy", "reproduce"]
 
@@ -61,6 +61,10 @@ class StopRule:
         return (ticks % self.check_every == 0
                 and laps_traced(path, self.center, self.outline, self.scale) >= self.laps)
 
+    def lap_counter(self) -> LapCounter:
+        """The laps of one episode's growing path, counted as it grows (what :meth:`ends` measures)."""
+        return LapCounter(self.center, self.outline, self.scale)
+
 
 class Episode:
     """The world's side of one reproduction: the robot, a tick budget and the stop rule.
@@ -89,6 +93,7 @@ class Episode:
         self.stop = stop
         self.ticks = 0
         self.ended_by: str | None = None
+        self._laps = None if stop is None else stop.lap_counter()
 
     @property
     def over(self) -> bool:
@@ -110,7 +115,8 @@ class Episode:
             raise RuntimeError(f"the episode ended by {self.ended_by} after {self.ticks} ticks")
         self.robot.apply(displacement)
         self.ticks += 1
-        if self.stop is not None and self.stop.ends(self.robot.path, self.ticks):
+        if (self.stop is not None and self.ticks % self.stop.check_every == 0
+                and self._laps.update(self.robot.path) >= self.stop.laps):
             self.ended_by = "laps"
         elif self.ticks >= self.n_ticks:
             self.ended_by = "ticks"

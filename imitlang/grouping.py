@@ -34,7 +34,6 @@ from typing import Callable, Literal, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.special import logsumexp
 
 from .demonstration import Demonstration
 from .framing import FRAMINGS, Framing
@@ -184,7 +183,8 @@ def policy_differences(
 
     For each framing, ``compare_points`` samples of ``m`` are matched to their
     nearest samples of ``n`` in that framing's task space, and ``diff_mnf`` is
-    the mean squared difference of their policy outputs.
+    the mean squared difference of their policy outputs. The compared points
+    of every ``m`` are looked up in ``n`` in one query of ``n``'s KD-tree.
 
     Returns
     -------
@@ -193,19 +193,18 @@ def policy_differences(
     """
     n = len(demonstrations)
     diff = np.zeros((n, n, len(framings)))
+    compared = [_compare_indices(d.n_samples, compare_points) for d in demonstrations]
+    owner = np.repeat(np.arange(n), [len(i) for i in compared])  # the demonstration of each compared point
+    counts = np.bincount(owner, minlength=n)
+    outputs = np.vstack([d.outputs[i] for d, i in zip(demonstrations, compared)])
     for f, framing in enumerate(framings):
         spaces = [d.task_space(framing, velocity_weight) for d in demonstrations]
-        trees = [cKDTree(s) for s in spaces]
-        for m in range(n):
-            idx = _compare_indices(demonstrations[m].n_samples, compare_points)
-            queries = spaces[m][idx]
-            outputs_m = demonstrations[m].outputs[idx]
-            for j in range(n):
-                if j == m:
-                    continue
-                _, nearest = trees[j].query(queries)
-                delta = outputs_m - demonstrations[j].outputs[nearest]
-                diff[m, j, f] = np.mean(np.sum(delta**2, axis=1))
+        queries = np.vstack([s[i] for s, i in zip(spaces, compared)])
+        for j, demo in enumerate(demonstrations):
+            _, nearest = cKDTree(spaces[j]).query(queries)
+            squared = np.sum((outputs - demo.outputs[nearest]) ** 2, axis=1)
+            diff[:, j, f] = np.bincount(owner, weights=squared, minlength=n) / counts
+        diff[np.arange(n), np.arange(n), f] = 0.0
     return diff
 
 
@@ -294,7 +293,7 @@ def policy_weights(diff: np.ndarray, wme: np.ndarray) -> np.ndarray:
     n = len(diff)
     logits = -diff[:, :, None] / np.maximum(wme[:, None, :], 1e-300)
     logits[np.arange(n), np.arange(n), :] = -np.inf
-    return (n - 1) * np.exp(logits - logsumexp(logits, axis=1, keepdims=True))
+    return (n - 1) * np.exp(logits - np.logaddexp.reduce(logits, axis=1, keepdims=True))
 
 
 def policy_update(m_old: np.ndarray, diff: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:

@@ -102,6 +102,7 @@ class ILOGMR:
         self.hand = np.vstack([d.hand for d in demonstrations])
         self.n_neighbours = min(n_neighbours, len(self.inputs))
         self._tree = cKDTree(self.inputs)
+        self._samples = np.hstack([self.inputs, self.outputs])  # [x, v] of every sample, for the local fits
 
     def in_scene(self, indices: np.ndarray, object_position: np.ndarray) -> np.ndarray:
         """Hand positions of samples as the framing places them in the current scene.
@@ -123,9 +124,10 @@ class ILOGMR:
         return xy + np.asarray(object_position) if self.framing.origins[0] == "object" else xy
 
     def query(self, hand: np.ndarray, velocity: np.ndarray, object_position: np.ndarray) -> np.ndarray:
-        """The current state in the task space, shape (n_inputs,)."""
-        return task_space(self.framing, np.atleast_2d(hand), np.atleast_2d(velocity), np.asarray(object_position),
-                          self.velocity_weight)[0]
+        """The current state in the task space, shape (n_inputs,) (:func:`imitlang.framing.task_space`)."""
+        hand = np.asarray(hand, dtype=float)
+        parts = [hand if o == "absolute" else hand - object_position for o in self.framing.origins]
+        return np.concatenate([*parts, self.velocity_weight * np.asarray(velocity, dtype=float)])
 
     def step(self, hand: np.ndarray, velocity: np.ndarray, object_position: np.ndarray) -> LocalPrediction:
         """One control step: the desired direction and amplitude at the current state.
@@ -149,8 +151,7 @@ class ILOGMR:
             raise ValueError(f"state contains NaN or infinity: {xq}")
         _, neighbours = self._tree.query(xq, k=self.n_neighbours)
         neighbours = np.atleast_1d(neighbours)
-        local = np.hstack([self.inputs[neighbours], self.outputs[neighbours]])
-        gmm = fit_gmm(local, self.n_components, self.rng)
+        gmm = fit_gmm(self._samples[neighbours], self.n_components, self.rng)
         out = regress(gmm, xq, self.inputs.shape[1])
         norm = np.hypot(out[0], out[1])
         if norm < 1e-9:  # no preferred direction: follow the local data's mean
@@ -158,5 +159,5 @@ class ILOGMR:
             norm = max(np.hypot(*mean), 1e-12)
             out[:2] = mean
         local_amplitude = self.outputs[neighbours, 2]
-        amplitude = float(np.clip(out[2], local_amplitude.min(), local_amplitude.max()))
+        amplitude = min(max(float(out[2]), float(local_amplitude.min())), float(local_amplitude.max()))
         return LocalPrediction(out[:2] / norm, amplitude, neighbours)

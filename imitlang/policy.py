@@ -91,5 +91,8 @@ def causal_velocity(recent_hand: np.ndarray, window: int = VELOCITY_WINDOW) -> n
     Returns
     -------
     velocity : array, shape (2,)
+        ``(p[-1] - p[-1 - c]) / c`` with ``c = min(window, n_recent - 1)``; zero for one position.
     """
-    return hand_velocity(np.asarray(recent_hand, dtype=float)[-(window + 1):], window)[-1]
+    recent_hand = np.asarray(recent_hand, dtype=float)
+    c = min(window, len(recent_hand) - 1)
+    return np.zeros(2) if c < 1 else (recent_hand[-1] - recent_hand[-1 - c]) / c

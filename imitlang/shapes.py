@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["outline", "distance_to_outline", "winding_angle", "shape_scale", "laps_traced"]
+__all__ = ["outline", "distance_to_outline", "winding_angle", "shape_scale", "laps_traced", "LapCounter"]
 
 
 def _vertices(shape: str, size: float) -> np.ndarray:
@@ -129,3 +129,43 @@ def laps_traced(path: np.ndarray, center, outline_points: np.ndarray, scale: flo
     path = np.asarray(path, dtype=float)
     near = np.flatnonzero(distance_to_outline(path, outline_points) < reach * scale)
     return 0.0 if len(near) == 0 else abs(winding_angle(path[near[0]:], center)) / (2 * np.pi)
+
+
+class LapCounter:
+    """:func:`laps_traced` of a path that grows, looking only at what was added since the last call.
+
+    A reproduction checks its laps every few ticks; recomputing them over the
+    whole path each time would cost a distance to the outline for every
+    point of the path at every check.
+
+    Parameters
+    ----------
+    center : array-like, shape (2,)
+    outline_points : array, shape (n_vertices, 2)
+    scale : float
+    reach : float
+        As :func:`laps_traced`.
+    """
+
+    def __init__(self, center, outline_points: np.ndarray, scale: float, reach: float = 0.25) -> None:
+        self.center = np.asarray(center, dtype=float)
+        self.outline_points = np.asarray(outline_points, dtype=float)
+        self.radius = reach * scale
+        self._seen = 0
+        self._first: int | None = None
+        self._angle = 0.0
+
+    def update(self, path: np.ndarray) -> float:
+        """Laps (unsigned) of ``path`` (shape (n, 2), the earlier path with points added) since it came near."""
+        path = np.asarray(path, dtype=float)
+        if self._first is None:
+            near = np.flatnonzero(distance_to_outline(path[self._seen:], self.outline_points) < self.radius)
+            if len(near) == 0:
+                self._seen = len(path)
+                return 0.0
+            self._first = start = self._seen + int(near[0])
+        else:
+            start = self._seen - 1  # the step from the last point seen
+        self._angle += winding_angle(path[start:], self.center)
+        self._seen = len(path)
+        return abs(self._angle) / (2 * np.pi)

@@ -187,3 +187,16 @@ def test_reproduce_on_a_finished_episode_returns_its_path():
     path = reproduce(policy, episode)
     assert policy.calls == 0
     assert path.shape == (3, 2)
+
+
+def test_the_lap_counter_of_a_growing_path_agrees_with_laps_traced():
+    from imitlang.shapes import laps_traced
+
+    rng = np.random.default_rng(0)
+    rule = _circle_rule()
+    counter = rule.lap_counter()
+    path = np.vstack([np.linspace([0.0, -3.0], [0.0, -1.0], 40), _circle_path(3.0)])
+    path = path + 0.01 * rng.standard_normal(path.shape)
+    for end in range(2, len(path), 17):
+        expected = laps_traced(path[:end], rule.center, rule.outline, rule.scale)
+        assert counter.update(path[:end]) == pytest.approx(expected, abs=1e-9)

@@ -275,3 +275,25 @@ def test_group_joins_the_fragments_of_its_final_memberships():
     np.testing.assert_array_equal(joined.columns, columns)
     np.testing.assert_array_equal(joined.labels, labels)
     np.testing.assert_array_equal(joined.memberships, plain.memberships)
+
+
+def test_policy_differences_are_the_printed_pairwise_comparison():
+    """diff_mnf against the plain loop over pairs (II-C): 10 points of m, their nearest samples of n."""
+    from scipy.spatial import cKDTree
+
+    from imitlang.framing import FRAMINGS
+    from imitlang.grouping import _compare_indices, policy_differences
+
+    rng = np.random.default_rng(2)
+    demos = [_demonstration(kind, rng, n=int(rng.integers(12, 60))) for kind in ["circle", "stroke"] * 3]
+    diff = policy_differences(demos, FRAMINGS, velocity_weight=5.0, compare_points=10)
+    for f, framing in enumerate(FRAMINGS):
+        for m, dm in enumerate(demos):
+            idx = _compare_indices(dm.n_samples, 10)
+            for n, dn in enumerate(demos):
+                if n == m:
+                    assert diff[m, n, f] == 0.0
+                    continue
+                _, nearest = cKDTree(dn.task_space(framing, 5.0)).query(dm.task_space(framing, 5.0)[idx])
+                expected = np.mean(np.sum((dm.outputs[idx] - dn.outputs[nearest]) ** 2, axis=1))
+                assert diff[m, n, f] == pytest.approx(expected, rel=1e-12)

@@ -5,28 +5,13 @@ clustering sampled environment sounds with DTW as the distance; a sound's
 static speech vector is its similarity to each prototype. How an experiment
 uses these is :mod:`imitlang.hearing`.
 
-Importing this package sets ``NUMBA_CACHE_DIR`` to
-``~/.cache/imitlang/numba`` when it is unset, so that librosa's numba
-functions are compiled once per machine rather than once per process. Import
-``imitlang.speech`` before librosa/numba for this to take effect (if numba is
-already imported, its cache folder is set through ``numba.config`` instead).
-librosa itself is imported lazily, on first use.
+librosa's numba functions share the on-disk cache of :mod:`imitlang.jit`
+(``NUMBA_CACHE_DIR``, set when this package is imported), so that they are
+compiled once per machine rather than once per process. librosa itself is
+imported lazily, on first use.
 """
 
-import os
-import sys
-from pathlib import Path
-
-if not os.environ.get("NUMBA_CACHE_DIR"):
-    _cache = Path.home() / ".cache" / "imitlang" / "numba"
-    try:
-        _cache.mkdir(parents=True, exist_ok=True)
-        os.environ["NUMBA_CACHE_DIR"] = str(_cache)
-        if "numba" in sys.modules:  # too late for the environment variable
-            sys.modules["numba"].config.CACHE_DIR = str(_cache)
-    except OSError:  # read-only home: numba falls back to its default
-        pass
-
+from .. import jit  # noqa: F401  (sets NUMBA_CACHE_DIR before librosa loads numba)
 from .mfcc import mfcc_trajectory, plp_trajectory  # noqa: E402
 from .dtw import dtw_distance, pairwise_dtw, dtw_to_many  # noqa: E402
 from .prototypes import SpeechEncoder, kmedoids, softmax_similarity, spectral_clusters  # noqa: E402
