@@ -19,7 +19,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from .options import add_experiment_options, experiment_setup, parse_seeds
+from .options import (add_experiment_options, experiment_setup, non_negative_float, non_negative_int, parse_seeds,
+                      positive_int)
 from .scenario import ScenarioError, builtin_scenarios, load_scenario
 
 __all__ = ["main", "build_parser"]
@@ -81,6 +82,17 @@ def cmd_scenario_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_scenario_random(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .random_scenario import random_scenario
+
+    scenario = random_scenario(args.tasks, np.random.default_rng(args.seed), args.demos_per_task, args.noise,
+                               name=f"random-{args.tasks}x{args.demos_per_task}-seed{args.seed}")
+    sys.stdout.write(scenario.to_json())
+    return 0
+
+
 def cmd_scenario_list(args: argparse.Namespace) -> int:
     for name in builtin_scenarios():
         print(name)
@@ -128,6 +140,12 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("name")
     show.set_defaults(func=cmd_scenario_show)
     sc_sub.add_parser("list", help="names of the built-in scenarios").set_defaults(func=cmd_scenario_list)
+    rnd = sc_sub.add_parser("random", help="a random task set (imitlang.random_scenario), as a scenario file")
+    rnd.add_argument("--tasks", type=positive_int, required=True, help="number of tasks")
+    rnd.add_argument("--demos-per-task", type=positive_int, default=4)
+    rnd.add_argument("--seed", type=non_negative_int, default=0)
+    rnd.add_argument("--noise", type=non_negative_float, default=1.0, help="every noise of the demonstrator times this")
+    rnd.set_defaults(func=cmd_scenario_random)
 
     services = (
         ("run", "launcher", service_options.add_run_options,

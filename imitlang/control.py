@@ -24,30 +24,39 @@ from typing import Callable, Protocol
 import numpy as np
 
 from .robot import SimulatedRobot
-from .shapes import LapCounter, laps_traced
+from .shapes import LapCounter, OutlineTracker
 
-__all__ = ["EPISODE_LAPS", "CHECK_EVERY", "StopRule", "Episode", "Policy", "reproduce"]
+__all__ = ["EPISODE_LAPS", "STROKE_START", "STROKE_END", "CHECK_EVERY", "StopRule", "Episode", "Policy", "reproduce"]
 
-#: An episode ends once the hand has gone this many times round the scene's shape.
+#: An episode ends once the hand has gone this many times round the scene's shape (a cyclic shape) ...
 EPISODE_LAPS = 2.0
+#: ... or, having joined an open stroke within its first STROKE_START, has come this far along it.
+STROKE_END = 0.95
+STROKE_START = 0.25
 #: The stop rule is checked every this many ticks.
 CHECK_EVERY = 20
 
 
 @dataclass(frozen=True)
 class StopRule:
-    """When the world ends an episode: the scene's shape traced ``laps`` times.
+    """When the world ends an episode: the scene's shape traced ``laps`` times, or an open stroke to its end.
+
+    How far the hand has gone is measured as the shape asks
+    (:func:`imitlang.shapes.trace_measure`): laps round the centre
+    (``"winding"``), laps along the outline (``"progress"``), or the place
+    along an open stroke (``"stroke"``: over once past :data:`STROKE_END`).
 
     Attributes
     ----------
     outline : array, shape (n_vertices, 2)
-        The shape in absolute coordinates.
+        The shape (or open stroke) in absolute coordinates, in tracing order.
     center : array, shape (2,)
     scale : float
         The shape's radius (:func:`imitlang.shapes.shape_scale`).
     laps : float
     check_every : int
         Ticks between two checks.
+    measure : {"winding", "progress", "stroke"}
     """
 
     outline: np.ndarray
@@ -55,15 +64,26 @@ class StopRule:
     scale: float
     laps: float = EPISODE_LAPS
     check_every: int = CHECK_EVERY
+    measure: str = "winding"
+
+    def tracker(self) -> LapCounter | OutlineTracker:
+        """What follows one episode's growing path for :meth:`done`."""
+        if self.measure == "winding":
+            return LapCounter(self.center, self.outline, self.scale)
+        return OutlineTracker(self.outline, self.scale, closed=self.measure != "stroke")
+
+    def done(self, tracker: LapCounter | OutlineTracker, path: np.ndarray) -> bool:
+        """Whether the shape has been traced, ``tracker`` (:meth:`tracker`) taking in the path's new points."""
+        if self.measure == "winding":
+            return tracker.update(path) >= self.laps
+        tracker.update(path)
+        if self.measure == "progress":
+            return abs(tracker.laps) >= self.laps
+        return tracker.reach_along(STROKE_START) >= STROKE_END
 
     def ends(self, path: np.ndarray, ticks: int) -> bool:
         """Whether an episode whose hand went along ``path`` (shape (ticks + 1, 2)) is over."""
-        return (ticks % self.check_every == 0
-                and laps_traced(path, self.center, self.outline, self.scale) >= self.laps)
-
-    def lap_counter(self) -> LapCounter:
-        """The laps of one episode's growing path, counted as it grows (what :meth:`ends` measures)."""
-        return LapCounter(self.center, self.outline, self.scale)
+        return ticks % self.check_every == 0 and self.done(self.tracker(), path)
 
 
 class Episode:
@@ -93,7 +113,7 @@ class Episode:
         self.stop = stop
         self.ticks = 0
         self.ended_by: str | None = None
-        self._laps = None if stop is None else stop.lap_counter()
+        self._tracker = None if stop is None else stop.tracker()
 
     @property
     def over(self) -> bool:
@@ -116,7 +136,7 @@ class Episode:
         self.robot.apply(displacement)
         self.ticks += 1
         if (self.stop is not None and self.ticks % self.stop.check_every == 0
-                and self._laps.update(self.robot.path) >= self.stop.laps):
+                and self.stop.done(self._tracker, self.robot.path)):
             self.ended_by = "laps"
         elif self.ticks >= self.n_ticks:
             self.ended_by = "ticks"

@@ -77,7 +77,7 @@ def make_demonstrations(
     demos = []
     for i, task in enumerate(plan):
         obj = object_for_task(task, streams.demonstrations)
-        start = sample_region(scenario.hand_start, streams.demonstrations)
+        start = sample_region(scenario.hand_start_of(task), streams.demonstrations)
         positions = demonstrate(task, start, obj, scenario.noise, streams.demonstrations)
         demos.append(Demonstration(positions, obj, speech[i], id=f"demo-{i:03d}"))
     return demos, plan
@@ -88,7 +88,7 @@ def make_scenes(scenario: Scenario, hearing: Hearing, streams: SeedStreams) -> l
     scenes = []
     for task in scenario.tasks:
         for _ in range(scenario.reproduction_scenes_per_task):
-            start = sample_region(scenario.hand_start, streams.scenes)
+            start = sample_region(scenario.hand_start_of(task), streams.scenes)
             obj = object_for_task(task, streams.scenes)
             sound, speech = hearing.hear(task.trigger_word, streams.speech)
             scenes.append(Scene(len(scenes), task, start, obj, speech, sound))

@@ -12,7 +12,8 @@ import argparse
 
 from .scenario import Scenario, load_scenario
 
-__all__ = ["parse_seeds", "non_negative_int", "add_experiment_options", "experiment_setup", "split_list"]
+__all__ = ["parse_seeds", "non_negative_int", "positive_int", "non_negative_float", "add_experiment_options",
+           "experiment_setup", "split_list"]
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -34,15 +35,30 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def _bounded(kind, low: float, strict: bool, text: str):
+    what = f"{'an integer' if kind is int else 'a number'} {'>' if strict else '>='} {low:g}"
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+    if value < low or (strict and value == low) or value != value:
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+    return value
+
+
 def non_negative_int(text: str) -> int:
     """An argparse type: an integer >= 0 (a seed)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
+    return _bounded(int, 0, False, text)
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (a count)."""
+    return _bounded(int, 0, True, text)
+
+
+def non_negative_float(text: str) -> float:
+    """An argparse type: a number >= 0 (a scale)."""
+    return _bounded(float, 0.0, False, text)
 
 
 def split_list(text: str | None) -> list[str] | None:

@@ -181,12 +181,14 @@ class SelectionMessage(Message):
 
 
 class StopRule(Message):
-    """When the world ends an episode: the shape traced ``laps`` times."""
+    """When the world ends an episode: the shape traced ``laps`` times, or an open stroke to its end
+    (:class:`imitlang.control.StopRule`)."""
 
-    outline: list[Vec2] = Field(min_length=3)
+    outline: list[Vec2] = Field(min_length=2)
     center: Vec2
     scale: Finite = Field(gt=0)
     laps: Finite = EPISODE_LAPS
+    measure: Literal["winding", "progress", "stroke"] = "winding"
 
 
 class EpisodeSetup(Message):

@@ -56,19 +56,28 @@ class TaskSpec(_Strict):
 
     The shape is defined in the task's frame: ``frame="absolute"`` places it
     at ``center`` on the table (framing 1 of the paper), ``frame="object"``
-    places it at ``center`` relative to the object (framing 2).
+    places it at ``center`` relative to the object (framing 2). A cyclic
+    shape is drawn round and round; an open one (``open``) is traced once
+    from its start point to its end point, like a letter: the first
+    ``extent`` of its outline. What triggers the task is what its
+    demonstrations have in common and the others do not: its trigger word,
+    its object region, or where the hand starts (``hand_start``, the
+    scenario's region when null).
     """
 
     name: str = Field(min_length=1)
-    shape: Literal["circle", "square", "triangle"]
-    size: float = Field(gt=0, description="circle radius, square side, or triangle side")
+    shape: Literal["circle", "square", "triangle", "pentagon", "figure_eight"]
+    size: float = Field(gt=0, description="circle radius; square, triangle or pentagon side; figure-eight half-width")
     center: tuple[float, float] = Field(description="shape centre in the task's frame")
     frame: Literal["absolute", "object"]
     direction: Literal["ccw", "cw"]
+    open: bool = Field(default=False, description="traced once from start to end (true) or round and round")
+    extent: float = Field(default=0.75, gt=0, lt=1, description="fraction of the outline an open shape traces")
     trigger_word: str | None = Field(
         default=None, description="word spoken with every demonstration, or null for a random other word"
     )
     object_region: Region
+    hand_start: Region | None = Field(default=None, description="where the hand starts; null: the scenario's region")
     demonstrations: int = Field(default=4, ge=1)
 
 
@@ -80,6 +89,7 @@ class DemonstratorNoise(_Strict):
     tremor: float = Field(default=0.004, ge=0, description="standard deviation of hand tremor")
     pixel: float = Field(default=0.005, ge=0, description="size of the mouse pixel grid (0 for none)")
     shape_wobble: float = Field(default=0.03, ge=0, description="relative error of the drawn shape")
+    approach_bend: float = Field(default=0.15, ge=0, description="standard deviation of the approach's bend")
     laps: tuple[float, float] = Field(default=(2.0, 3.0), description="range of laps drawn around the shape")
 
     @field_validator("laps")
@@ -88,6 +98,19 @@ class DemonstratorNoise(_Strict):
         if not 0 < value[0] <= value[1]:
             raise ValueError("laps must be a range (lo, hi) with 0 < lo <= hi")
         return value
+
+    def scaled(self, factor: float) -> "DemonstratorNoise":
+        """Every noise times ``factor``: a steadier (< 1) or a shakier (> 1) hand.
+
+        The step, the laps and the speed variation's cap (below 1, so the hand
+        never stops) are kept.
+        """
+        if not factor >= 0:
+            raise ValueError(f"noise factor must be >= 0, got {factor}")
+        return self.model_copy(update={
+            "speed_variation": min(self.speed_variation * factor, 0.9),
+            "tremor": self.tremor * factor, "pixel": self.pixel * factor,
+            "shape_wobble": self.shape_wobble * factor, "approach_bend": self.approach_bend * factor})
 
 
 class SpeechSpec(_Strict):
@@ -130,6 +153,10 @@ class Scenario(_Strict):
         if duplicated:
             raise ValueError(f"task names must be unique, repeated: {duplicated}")
         return tasks
+
+    def hand_start_of(self, task: TaskSpec) -> Region:
+        """Where the hand starts in the demonstrations and scenes of ``task``."""
+        return task.hand_start if task.hand_start is not None else self.hand_start
 
     @property
     def trigger_words(self) -> list[str]:

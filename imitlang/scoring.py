@@ -19,7 +19,7 @@ from .control import StopRule
 from .demonstrator import shape_in_table
 from .metrics import ReproductionQuality, adjusted_rand_index, reproduction_quality
 from .scenario import Scenario, TaskSpec
-from .shapes import shape_scale
+from .shapes import shape_scale, trace_measure
 
 __all__ = ["IdealShape", "majority_labels", "score_tasks", "score_episode", "seed_record"]
 
@@ -36,26 +36,30 @@ class IdealShape:
     center : array, shape (2,)
     scale : float
         The shape's radius, the unit of the reproduction error.
+    measure : {"winding", "progress", "stroke"}
+        How far a path has gone along it (:func:`imitlang.shapes.trace_measure`).
     """
 
     task: TaskSpec
     outline: np.ndarray
     center: np.ndarray
     scale: float
+    measure: str = "winding"
 
     @classmethod
     def in_scene(cls, task: TaskSpec, object_position: np.ndarray) -> "IdealShape":
         outline = shape_in_table(task, object_position)
-        return cls(task, outline, outline.mean(axis=0), shape_scale(task.shape, task.size))
+        whole = shape_in_table(task.model_copy(update={"open": False}), object_position)
+        return cls(task, outline, whole.mean(axis=0), shape_scale(task.shape, task.size),
+                   trace_measure(task.shape, task.open))
 
     def stop_rule(self) -> StopRule:
         """The world's rule for ending an episode of this scene."""
-        return StopRule(self.outline, self.center, self.scale)
+        return StopRule(self.outline, self.center, self.scale, measure=self.measure)
 
     def quality(self, path: np.ndarray) -> ReproductionQuality:
         """How well ``path`` reproduces the shape (:func:`imitlang.metrics.reproduction_quality`)."""
-        t = self.task
-        return reproduction_quality(path, self.outline, self.center, t.shape, t.size, t.direction)
+        return reproduction_quality(path, self.outline, self.center, self.scale, self.task.direction, self.measure)
 
 
 def majority_labels(found: np.ndarray, truth: list[str], n_found: int) -> list[str | None]:

@@ -194,7 +194,7 @@ def test_the_lap_counter_of_a_growing_path_agrees_with_laps_traced():
 
     rng = np.random.default_rng(0)
     rule = _circle_rule()
-    counter = rule.lap_counter()
+    counter = rule.tracker()
     path = np.vstack([np.linspace([0.0, -3.0], [0.0, -1.0], 40), _circle_path(3.0)])
     path = path + 0.01 * rng.standard_normal(path.shape)
     for end in range(2, len(path), 17):

@@ -6,6 +6,7 @@ import pytest
 from imitlang.demonstration import Demonstration
 from imitlang.demonstrator import demonstrate, object_for_task, sample_region, shape_in_table
 from imitlang.metrics import reproduction_quality
+from imitlang.scoring import IdealShape
 from imitlang.policy import policy_outputs
 from imitlang.scenario import load_scenario
 
@@ -20,8 +21,8 @@ def test_every_demonstration_traces_its_shape_in_its_direction(task):
         start = sample_region(SCENARIO.hand_start, rng)
         hand = demonstrate(task, start, obj, SCENARIO.noise, rng)
         np.testing.assert_allclose(hand[0], start, atol=0.03)  # tremor and pixel grid
-        outline = shape_in_table(task, obj)
-        q = reproduction_quality(hand, outline, outline.mean(axis=0), task.shape, task.size, task.direction,
+        shape = IdealShape.in_scene(task, obj)
+        q = reproduction_quality(hand, shape.outline, shape.center, shape.scale, task.direction, shape.measure,
                                  tolerance=0.15, min_laps=1.5)
         assert q.success, (task.name, seed, q)
 
