@@ -19,8 +19,9 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from .options import (add_experiment_options, experiment_setup, non_negative_float, non_negative_int, parse_seeds,
-                      positive_int)
+from .options import (add_experiment_options, experiment_setup, non_negative_float, non_negative_int, parse_floats,
+                      parse_seeds, positive_int, split_list)
+from .baselines import METHODS
 from .scenario import ScenarioError, builtin_scenarios, load_scenario
 
 __all__ = ["main", "build_parser"]
@@ -31,7 +32,7 @@ def _evaluate_one(job: tuple) -> dict:
     from .experiment import run_seed
 
     scenario, config, hearing = experiment_setup(args)
-    record = run_seed(scenario, seed, config, hearing)
+    record = run_seed(scenario, seed, config, hearing, method=args.method)
     record["speech_source"] = hearing.description()
     return record
 
@@ -69,11 +70,38 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     note = ORACLE_NOTE if args.speech == "oracle" else json.dumps(speech.get("source", speech))
     summary = print_results(records, note)
     if args.json:
-        out = {"scenario": scenario.name, "variant": config.name, "speech": speech, "seeds": records,
-               "summary": summary}
+        out = {"scenario": scenario.name, "variant": config.name, "method": args.method, "speech": speech,
+               "seeds": records, "summary": summary}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
         print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from . import sweep as sweeps
+    from .learner import learner_config
+
+    for variant in args.variant:
+        learner_config(variant)  # an unknown variant is refused before anything runs
+    runs = sweeps.grid(args.tasks, args.demos_per_task, args.noise, args.seeds, args.variant, args.speech,
+                       args.method, args.scenes_per_task)
+    started = time.time()
+    print(f"{len(runs)} runs into {args.out}/runs.csv"
+          + (f" on the Dask scheduler {args.scheduler}" if args.scheduler else f", {args.jobs} worker processes"),
+          file=sys.stderr)
+    rows = sweeps.sweep(runs, Path(args.out), args.jobs, args.scheduler,
+                        lambda done, total, row: sweeps.progress_bar(done, total, row, started))
+    for path in sweeps.plot(rows, Path(args.out)):
+        print(f"wrote {path}")
+    path = sweeps.write_summary(rows, Path(args.out))
+    for variant, s in json.loads(path.read_text()).items():
+        p = s["pooled"]
+        print(f"{variant}: {p['runs']} runs; perfect grouping {p['perfect']:.1%}, framing {p['framing']:.1%}, "
+              f"speech relevance {p['speech_relevance']:.1%}, selection {p['selection']:.1%}, "
+              f"reproduction {p['reproduction']:.1%}")
+        print("  worst cell: " + "; ".join(f"{m} {v:.0%} ({c})" for m, (c, v) in s["worst_cell"].items()))
+    print(f"wrote {path}")
     return 0
 
 
@@ -127,7 +155,24 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-19"), help="e.g. 0-19")
     ev.add_argument("--jobs", type=int, default=0, help="worker processes (default: one per core)")
     ev.add_argument("--json", default=None, help="write the results here")
+    ev.add_argument("--method", default="grouping", choices=METHODS,
+                    help="the paper's grouping, or a baseline given the true number of tasks")
     ev.set_defaults(func=cmd_evaluate)
+
+    sw = sub.add_parser("sweep", help="evaluate over random task sets: tasks x demonstrations x noise x seeds")
+    sw.add_argument("--tasks", type=parse_seeds, default=parse_seeds("3-10"), help="numbers of tasks, e.g. 3-10")
+    sw.add_argument("--demos-per-task", type=parse_seeds, default=parse_seeds("2,4,8"), help="e.g. 2,4,8")
+    sw.add_argument("--noise", type=parse_floats, default=parse_floats("0.5,1,2"),
+                    help="factors on every noise of the demonstrator, e.g. 0.5,1,2")
+    sw.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-19"))
+    sw.add_argument("--speech", default="oracle", choices=["oracle", "audio"])
+    sw.add_argument("--variant", type=split_list, default=["default"], help="variants side by side, e.g. default,paper")
+    sw.add_argument("--method", type=split_list, default=["grouping"], help=f"methods, of {', '.join(METHODS)}")
+    sw.add_argument("--scenes-per-task", type=positive_int, default=4, help="reproduction scenes of each task")
+    sw.add_argument("--out", required=True, help="folder of runs.csv, summary.json and the plots")
+    sw.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, help="local worker processes")
+    sw.add_argument("--scheduler", default=None, help="a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
+    sw.set_defaults(func=cmd_sweep)
 
     bench = sub.add_parser("bench", help="time speech encoding, an ILO-GMR tick and the grouping")
     bench.add_argument("--repeat", type=int, default=100)

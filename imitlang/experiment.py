@@ -31,6 +31,7 @@ def run_seed(
     config: LearnerConfig,
     hearing: Hearing,
     observer: Callable[[GroupingState], None] | None = None,
+    method: str = "grouping",
 ) -> dict:
     """The whole experiment for one seed; returns its results record (``docs/results.md``).
 
@@ -42,6 +43,9 @@ def run_seed(
     hearing : Hearing
     observer : callable, optional
         Receives every grouping state.
+    method : str
+        How the learner groups: the paper's grouping, or a baseline of
+        :mod:`imitlang.baselines` (given the scenario's number of tasks).
     """
     streams = SeedStreams.from_seed(seed)
     demos, plan = make_demonstrations(scenario, hearing, streams)
@@ -49,7 +53,7 @@ def run_seed(
     learner = Learner(config, streams.learner)
     for d in demos:
         learner.add_demonstration(d)
-    result = learner.learn(observer)
+    result = learner.learn(observer, method, n_tasks=len(scenario.tasks))
     found_as = majority_labels(result.labels, truth, result.n_tasks)
 
     episodes = []

@@ -195,9 +195,26 @@ class Learner:
     def n_speech(self) -> int:
         return len(self.demonstrations[0].speech) if self.demonstrations else 0
 
-    def learn(self, observer: Callable[[GroupingState], None] | None = None) -> GroupingResult:
-        """Group the demonstrations, find each task's framing and region."""
-        result = group(self.demonstrations, self.config.grouping, self.rng, observer)
+    def learn(self, observer: Callable[[GroupingState], None] | None = None, method: str = "grouping",
+              n_tasks: int | None = None) -> GroupingResult:
+        """Group the demonstrations, find each task's framing and region.
+
+        Parameters
+        ----------
+        observer : callable, optional
+            Receives every grouping state.
+        method : str
+            ``"grouping"`` (II-C) or a baseline of :mod:`imitlang.baselines`,
+            which is given the number of tasks ``n_tasks``.
+        """
+        if method == "grouping":
+            result = group(self.demonstrations, self.config.grouping, self.rng, observer)
+        else:
+            from .baselines import baseline_grouping
+
+            if n_tasks is None and method != "single":
+                raise ValueError(f"the {method} baseline needs the number of tasks")
+            result = baseline_grouping(self.demonstrations, self.config.grouping, method, n_tasks or 1, self.rng)
         contexts = np.array([d.context for d in self.demonstrations])
         if self.config.regions == "shared":
             regions = fit_shared_regions(contexts, result.labels, result.n_tasks, CONTEXT_CHANNELS,

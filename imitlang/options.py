@@ -12,7 +12,7 @@ import argparse
 
 from .scenario import Scenario, load_scenario
 
-__all__ = ["parse_seeds", "non_negative_int", "positive_int", "non_negative_float", "add_experiment_options",
+__all__ = ["parse_seeds", "parse_floats", "non_negative_int", "positive_int", "non_negative_float", "add_experiment_options",
            "experiment_setup", "split_list"]
 
 
@@ -33,6 +33,17 @@ def parse_seeds(text: str) -> list[int]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"seeds must look like 0-19, 5 or 0,3,7-9; got {text!r}") from None
     return seeds
+
+
+def parse_floats(text: str) -> list[float]:
+    """``"0.5,1,2"`` to ``[0.5, 1.0, 2.0]`` (each >= 0)."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be numbers separated by commas, like 0.5,1,2; got {text!r}") from None
+    if not values or any(not v >= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"must be numbers >= 0 separated by commas, like 0.5,1,2; got {text!r}")
+    return values
 
 
 def _bounded(kind, low: float, strict: bool, text: str):
