@@ -139,7 +139,8 @@ def run(args, bus: Service, recorder: Recorder) -> dict:
             SelectionMessage, timeout=30.0)
         shape = IdealShape.in_scene(scene.task, scene.object_position)
         rule = shape.stop_rule()
-        stop = StopRule(outline=rule.outline.tolist(), center=rule.center.tolist(), scale=rule.scale, laps=rule.laps)
+        stop = StopRule(outline=rule.outline.tolist(), center=rule.center.tolist(), scale=rule.scale, laps=rule.laps,
+                        measure=rule.measure)
         recorder.ideal_shape(scene.episode, step, shape.outline)
         bus.request(keys.robot_setup(scene.episode),
                     EpisodeSetup(episode=scene.episode, hand_start=scene.hand_start.tolist(),

@@ -88,7 +88,7 @@ class RobotService:
         self.bus.state = f"episode {setup.episode}"
         stop = None if setup.stop is None else StopRule(
             np.array(setup.stop.outline), np.array(setup.stop.center), setup.stop.scale, setup.stop.laps,
-            setup.check_every)
+            setup.check_every, setup.stop.measure)
         episode = Episode(SimulatedRobot(np.array(setup.hand_start), np.array(setup.object_position)),
                           setup.n_ticks, stop)
         failed, detail = False, ""
