@@ -105,6 +105,53 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_group(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .learner import learner_config
+    from .metrics import adjusted_rand_index
+    from .recorded import RecordingError, group_recorded, read_demonstrations
+
+    try:
+        demos = read_demonstrations(args.file)
+    except RecordingError as exc:
+        print(f"imitlang: error: {exc}", file=sys.stderr)
+        return 2
+    config = learner_config(args.variant).grouping
+    recorder = None
+    if args.record:
+        from .recording import Recorder
+
+        recorder = Recorder(Path(args.record).stem, args.record, blueprint_framings=tuple(
+            f.name for f in config.framings if demos.objects is not None or f.origins == ("absolute",)))
+    result, demonstrations, config = group_recorded(
+        demos, config, np.random.default_rng(args.seed),
+        None if recorder is None else recorder.grouping_state)
+    if recorder is not None:
+        recorder.demonstrations(demonstrations, config.framings)
+        for state in result.history:
+            recorder.grouping_state(state)
+        recorder.grouping_result(f"**{result.n_tasks} tasks found** in {len(demos)} demonstrations of {args.file}",
+                                 len(result.history) - 1)
+        recorder.close()
+    framings = [config.framings[f].name for f in result.framings]
+    out = {"file": str(args.file), "variant": args.variant, "demonstrations": len(demos),
+           "tasks_found": result.n_tasks, "labels": [int(v) for v in result.labels], "framings": framings,
+           "ari": None if demos.labels is None else adjusted_rand_index(demos.labels, result.labels)}
+    print(f"{len(demos)} demonstrations of {args.file}: {result.n_tasks} tasks found"
+          + ("" if out["ari"] is None else f", ARI {out['ari']:.3f} against the labels"))
+    print(f"{'task':>4} {'members':>7} {'framing':>8}  demonstrations")
+    for t in range(result.n_tasks):
+        members = np.flatnonzero(result.labels == t)
+        named = [demos.labels[i] for i in members] if demos.labels is not None else members.tolist()
+        print(f"{t:>4} {len(members):>7} {framings[t]:>8}  {', '.join(map(str, named))}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
 def cmd_scenario_show(args: argparse.Namespace) -> int:
     sys.stdout.write(load_scenario(args.name).to_json())
     return 0
@@ -178,6 +225,14 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeat", type=int, default=100)
     bench.add_argument("--json", default=None, help="write the numbers here")
     bench.set_defaults(func=cmd_bench)
+
+    gr = sub.add_parser("group", help="group demonstrations from a file (.npz, .csv or .jsonl)")
+    gr.add_argument("file")
+    gr.add_argument("--variant", default="default", choices=["default", "paper"])
+    gr.add_argument("--seed", type=non_negative_int, default=0, help="draws the initial memberships")
+    gr.add_argument("--json", default=None, help="write tasks_found, labels, framings and ari here")
+    gr.add_argument("--record", default=None, help="write the grouping's Rerun recording here (.rrd)")
+    gr.set_defaults(func=cmd_group)
 
     sc = sub.add_parser("scenario", help="built-in scenarios")
     sc_sub = sc.add_subparsers(dest="scenario_command", required=True)

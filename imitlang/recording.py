@@ -104,9 +104,12 @@ class Recorder:
     path : str or Path or None
         The ``.rrd`` this process writes; None records nothing (every method
         is then a no-op).
+    blueprint_framings : sequence of str, optional
+        Store the default blueprint (:func:`blueprint`) with these framings in
+        the file, for a recording that is not merged with others.
     """
 
-    def __init__(self, run_id: str, path: str | Path | None) -> None:
+    def __init__(self, run_id: str, path: str | Path | None, blueprint_framings: Sequence[str] | None = None) -> None:
         self.enabled = path is not None
         self._framings: list = []
         self._n_strips: dict[str, int] = {}
@@ -114,7 +117,7 @@ class Recorder:
             return
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream(APP_ID, recording_id=run_id)
-        self.rec.save(str(path))
+        self.rec.save(str(path), default_blueprint=None if blueprint_framings is None else blueprint(blueprint_framings))
 
     # -- time -----------------------------------------------------------
     def _grouping_time(self, step: int) -> None:
