@@ -16,7 +16,10 @@ What the learner must find is then in the demonstrations and nowhere else:
 * regions that trigger different tasks do not overlap: every object region
   of its own is disjoint from the others and from the common one, every hand
   region of its own from the others and from the scenario's hand region;
-* trigger words are all different;
+* trigger words are all different, and a set has no word task or at least
+  two: a single word task would be the only one in the common object
+  region with the common hand start, so that the scene alone would trigger
+  it and nothing would show that the word does;
 * any two tasks are different motor primitives: a different shape, frame,
   direction or kind of trace, or else centres at least one shape size (the
   larger diameter) apart or sizes at least a factor of two apart.
@@ -98,6 +101,8 @@ def problems(scenario: Scenario) -> list[str]:
     words = [t.trigger_word for t in tasks if t.trigger_word is not None]
     if len(set(words)) < len(words):
         found.append(f"trigger words repeat: {words}")
+    if len(words) == 1:
+        found.append("a single word task: the scene alone would trigger it")
     own_objects = [t for t in tasks if t.trigger_word is None and t.hand_start is None]
     own_hands = [t for t in tasks if t.hand_start is not None]
     common = [t.object_region for t in tasks if t not in own_objects]
@@ -169,11 +174,14 @@ def random_scenario(
     """
     if n_tasks < 1:
         raise ValueError(f"a task set needs at least one task, got {n_tasks}")
-    kinds_, chances = list(TRIGGER_KINDS), np.array(list(TRIGGER_KINDS.values()))
+    names, chances = list(TRIGGER_KINDS), np.array(list(TRIGGER_KINDS.values()))
+    kinds = [names[int(rng.choice(len(names), p=chances))] for _ in range(n_tasks)]
+    if kinds.count("word") == 1:  # one word task alone: a second one, or (a single task) none
+        other = next((i for i, k in enumerate(kinds) if k != "word"), None)
+        kinds[kinds.index("word") if other is None else other] = "word" if other is not None else "object"
     taken_objects, taken_hands = [COMMON_OBJECT_REGION], [HAND_START]
     tasks: list[TaskSpec] = []
-    for i in range(n_tasks):
-        kind = kinds_[int(rng.choice(len(kinds_), p=chances))]
+    for i, kind in enumerate(kinds):
         object_region, hand_start = COMMON_OBJECT_REGION, None
         if kind == "object":
             box = _free_box(rng, OBJECT_BOX, Region(x=TABLE.x, y=(-1.25, TABLE.y[1])), taken_objects)

@@ -98,6 +98,18 @@ class RegionPrior:
     merge_bias : float
         Log prior odds, in nats, added in favour of each merge (0: the
         evidence alone decides).
+    evidence_channels : tuple of str
+        Channels whose variance scale is not set but chosen from
+        ``scale_grid`` by the evidence: the scale, and the sharing it gives,
+        that make the tasks' values most probable (type-II maximum
+        likelihood). How much of a channel's spread lies within tasks
+        differs from one task set to another: where every task starts the
+        hand in one region, all of it; where some tasks are triggered by
+        where the hand starts, little. Default: the hand's start and the
+        object's position. The speech vector keeps its set scale: its
+        values are bounded similarities, which a Gaussian models poorly.
+    scale_grid : tuple of float
+        The variance scales the evidence chooses from.
     """
 
     mean_strength: float = 0.01
@@ -105,22 +117,24 @@ class RegionPrior:
     variance_scale: float = 0.3
     channel_variance_scales: tuple[tuple[str, float], ...] = (("hand", 1.0), ("object", 0.1))
     merge_bias: float = 0.0
+    evidence_channels: tuple[str, ...] = ("hand", "object")
+    scale_grid: tuple[float, ...] = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
 
     def scale_of(self, channel: str | None) -> float:
         """``variance_scale`` of a channel (the common one for None or an unnamed channel)."""
         return dict(self.channel_variance_scales).get(channel, self.variance_scale)
 
     def hyperparameters(
-        self, contexts: np.ndarray, channel: str | None = None
+        self, contexts: np.ndarray, channel: str | None = None, scale: float | None = None
     ) -> tuple[np.ndarray, float, float, np.ndarray]:
         """``(mu_0, kappa_0, alpha_0, beta_0)`` for data like ``contexts``, shape (n, n_dims).
 
         ``mu_0`` and ``beta_0`` have shape (n_dims,); ``channel`` names the
-        context channel the columns are, for its variance scale.
+        context channel the columns are, for its variance scale (``scale``, when given, instead).
         """
         contexts = np.asarray(contexts, dtype=float)
         pooled = np.maximum(contexts.var(axis=0), 1e-12)
-        beta0 = self.variance_strength * self.scale_of(channel) * pooled
+        beta0 = self.variance_strength * (self.scale_of(channel) if scale is None else scale) * pooled
         return contexts.mean(axis=0), self.mean_strength, self.variance_strength, beta0
 
 
@@ -263,9 +277,16 @@ def fit_shared_regions(
     variances = np.zeros_like(means)
     shared = {}
     for name, part in channels.items():
-        hyper = prior.hyperparameters(contexts[:, part], name)
         samples = [contexts[labels == t, part] for t in range(n_tasks)]
-        shared[name] = share_channel(samples, *hyper, prior.merge_bias)
+        scales = prior.scale_grid if name in prior.evidence_channels else (None,)
+        best = None
+        for scale in scales:
+            hyper = prior.hyperparameters(contexts[:, part], name, scale)
+            groups = share_channel(samples, *hyper, prior.merge_bias)
+            evidence = sum(nig_log_evidence(np.concatenate([samples[t] for t in g]), *hyper) for g in groups)
+            if best is None or evidence > best[0]:
+                best = (evidence, groups, hyper)
+        _, shared[name], hyper = best
         _fit_groups(contexts, labels, shared[name], part, hyper, means, variances)
     return TaskRegions(means, variances, np.var(contexts, axis=0), None, shared)
 
