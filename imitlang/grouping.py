@@ -83,6 +83,13 @@ class GroupingConfig:
         Exponent on every framing factor (1 as printed). With ``W_mf``
         averaging 1, full-strength factors multiply over all ``n`` and swamp
         the policy update; ``1 / (n_demos - 1)`` makes them a geometric mean.
+    framing_weight : float, optional
+        When set, the exponent is ``framing_weight / (n_demos - 1)`` instead of
+        ``framing_strength``: the framing factors' product over the other
+        demonstrations is then a weighted geometric mean, whose pull does not
+        grow with their number (a fixed exponent multiplies it by ``n_demos``
+        and, with enough demonstrations, groups every demonstration preferring
+        a framing into one task).
     join_fragments : bool
         After the last step, unsettled tasks that are closer to each other
         than to any settled task become one task (:func:`join_fragments`;
@@ -100,6 +107,7 @@ class GroupingConfig:
     push: Literal["printed", "inverted"] = "printed"
     framing_strength: float = 1.0
     join_fragments: bool = False
+    framing_weight: float | None = None
     steps: int = 50
     floor: float = 1e-4
     mix: float = 0.5
@@ -433,7 +441,9 @@ def grouping_step(
     tension : array, shape (n_candidates,)
     """
     m, tension = policy_update(m_old, diff.min(axis=2), config.floor)
-    m = framing_update(m, m_old, preference, config.push, config.floor, config.framing_strength)
+    strength = (config.framing_strength if config.framing_weight is None
+                else config.framing_weight / max(len(m_old) - 1, 1))
+    m = framing_update(m, m_old, preference, config.push, config.floor, strength)
     m = few_tasks_update(m, config.floor)
     mixed = config.mix * m_old + (1 - config.mix) * m
     return floor_and_normalize(mixed, config.floor), tension

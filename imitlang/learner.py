@@ -100,7 +100,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             compare_points=30,
             preference="mean_one",
             push="inverted",
-            framing_strength=0.2,
+            framing_weight=3.8,
             join_fragments=True,
         ),
         regions="shared",
