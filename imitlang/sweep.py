@@ -251,7 +251,26 @@ def summary(rows: list[dict]) -> dict:
     return out
 
 
+def cell_table(rows: list[dict]) -> str:
+    """A markdown table of the rates of every cell (series, tasks, demonstrations, noise)."""
+    cells: dict = {}
+    for row in rows:
+        cells.setdefault((series(row), row["tasks"], row["demos_per_task"], row["noise"]), []).append(row)
+    lines = ["| series | tasks x demos | noise | perfect | framing | speech relevance | selection | reproduction |",
+             "|---|---|---|---|---|---|---|---|"]
+    for (name, tasks, demos, noise), group in sorted(cells.items()):
+        total = lambda k: sum(r[k] for r in group)  # noqa: E731
+        lines.append(f"| {name} | {tasks} x {demos} | {noise:g} | {total('perfect')}/{len(group)} | "
+                     f"{total('framings_correct') / max(total('framings_total'), 1):.0%} | "
+                     f"{total('speech_relevance_correct') / max(total('speech_relevance_total'), 1):.0%} | "
+                     f"{total('selection_correct') / max(total('selection_total'), 1):.1%} | "
+                     f"{total('reproduction_success') / max(total('reproduction_total'), 1):.1%} |")
+    return "\n".join(lines) + "\n"
+
+
 def write_summary(rows: list[dict], out: Path) -> Path:
+    """``summary.json`` (pooled rates and worst cells) and ``cells.md`` (every cell) in ``out``."""
     path = Path(out) / "summary.json"
     path.write_text(json.dumps(summary(rows), indent=2) + "\n")
+    (Path(out) / "cells.md").write_text(cell_table(rows))
     return path
