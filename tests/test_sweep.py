@@ -94,3 +94,16 @@ def test_the_same_sweep_runs_on_a_dask_scheduler_with_two_workers(tmp_path):
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(5)
     time.sleep(0.1)
+
+
+@pytest.mark.slow
+def test_a_corner_of_the_grid_selects_and_reproduces(tmp_path):
+    """A corner of the issue's grid (3 tasks x 4 demonstrations, noise 1, three seeds), through the command."""
+    out = tmp_path / "corner"
+    assert main(["sweep", "--tasks", "3", "--demos-per-task", "4", "--noise", "1", "--seeds", "0-2",
+                 "--out", str(out), "--jobs", "2"]) == 0
+    rows = read_rows(out / "runs.csv")
+    total = lambda k: sum(r[k] for r in rows)  # noqa: E731
+    assert total("framings_correct") == total("framings_total")
+    assert total("selection_correct") >= 0.9 * total("selection_total")
+    assert total("reproduction_success") >= 0.9 * total("reproduction_total")
