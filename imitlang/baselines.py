@@ -28,7 +28,6 @@ from typing import Sequence
 import numpy as np
 
 from .demonstration import Demonstration
-from .grouping import GroupingConfig, GroupingResult, policy_differences, task_framings
 
 __all__ = ["METHODS", "baseline_grouping"]
 
@@ -43,11 +42,11 @@ def _distances(diff: np.ndarray) -> np.ndarray:
 
 def baseline_grouping(
     demonstrations: Sequence[Demonstration],
-    config: GroupingConfig,
+    config,
     method: str,
     n_tasks: int,
     rng: np.random.Generator,
-) -> GroupingResult:
+):
     """Group by a baseline ``method`` (module docstring) into ``n_tasks`` tasks.
 
     Returns
@@ -55,6 +54,8 @@ def baseline_grouping(
     result : GroupingResult
         One-hot memberships (one column per task), no history.
     """
+    from .grouping import GroupingResult, policy_differences, task_framings
+
     diff = policy_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points)
     n = len(demonstrations)
     if method == "single":

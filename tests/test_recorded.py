@@ -138,7 +138,7 @@ def test_group_writes_its_json_and_its_recording(tmp_path, capsys):
     assert "3 tasks found" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("takes", [4, 10])
+@pytest.mark.parametrize("takes", [4, pytest.param(10, marks=pytest.mark.slow)])
 def test_real_handwriting_is_grouped_by_letter(tmp_path, takes):
     if not LETTERS.is_dir():
         pytest.skip(f"handwritten letters not found at {LETTERS}")

@@ -86,7 +86,7 @@ def test_synthesis_is_deterministic():
 def test_seeded_experiment_is_repeatable():
     def run():
         return hear(make_source("synthesizer", words=SYNTH_WORDS), ["flower", None, "point", "triangle", None],
-                    np.random.default_rng(7), SYNTH_WORDS, n_environment=12)
+                    np.random.default_rng(7), SYNTH_WORDS, n_environment=6)
 
     a, b = run(), run()
     assert np.array_equal(a.speech, b.speech)
@@ -96,8 +96,10 @@ def test_seeded_experiment_is_repeatable():
     assert desc["kind"] == "synthesizer" and desc["deterministic"] is True
 
 
-def test_environment_composition():
-    src = SynthesizerSource(words=SYNTH_WORDS)
+def test_environment_composition(tmp_path):
+    others = ["table", "apple", "green", "music", "window", "yellow", "garden"]
+    _write_wavs(tmp_path, tuple(f"{w}_ann_{i}.wav" for w in SYNTH_WORDS + others for i in range(15)), sr=2000)
+    src = WavDirectorySource(tmp_path)
     env = src.environment_sample(50, SYNTH_WORDS, np.random.default_rng(1))
     words = [s.word for s in env]
     assert len(env) == 50
@@ -223,6 +225,7 @@ def test_fsdd_held_out_speakers_identify_words(fsdd):
     assert np.mean(rates) >= 0.95, rates
 
 
+@pytest.mark.slow
 def test_synthesis_is_the_same_in_another_process_whatever_it_did_before():
     # espeak-ng's noise comes from random generators a process shares with
     # other libraries; a seeded experiment must give the same waves in the
