@@ -189,6 +189,31 @@ def nig_log_evidence(x, mu0, kappa0, alpha0, beta0) -> float:
     return float(np.sum(per_dim))
 
 
+def _statistics(x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Count, sum and sum of squares of samples (n, n_dims): what the evidence of their union needs."""
+    return float(len(x)), x.sum(axis=0), (x ** 2).sum(axis=0)
+
+
+def _log_evidence_of(n, s1, s2, mu0, kappa0, alpha0, beta0) -> np.ndarray:
+    """:func:`nig_log_evidence` from sufficient statistics, over any leading shape.
+
+    Parameters
+    ----------
+    n : array, shape (...)
+    s1, s2 : array, shape (..., n_dims)
+        Sums and sums of squares.
+    """
+    n = np.asarray(n, dtype=float)
+    mean = s1 / n[..., None]
+    ss = np.maximum(s2 - n[..., None] * mean ** 2, 0.0)
+    kappa_n = kappa0 + n[..., None]
+    alpha_n = alpha0 + n[..., None] / 2
+    beta_n = beta0 + 0.5 * ss + kappa0 * n[..., None] * (mean - mu0) ** 2 / (2 * kappa_n)
+    per_dim = (gammaln(alpha_n) - gammaln(alpha0) + alpha0 * np.log(beta0) - alpha_n * np.log(beta_n)
+               + 0.5 * (np.log(kappa0) - np.log(kappa_n)) - 0.5 * n[..., None] * np.log(2 * np.pi))
+    return per_dim.sum(axis=-1)
+
+
 def share_channel(samples, mu0, kappa0, alpha0, beta0, merge_bias: float = 0.0) -> list[list[int]]:
     """Which tasks share one distribution in a channel, by agglomeration.
 
@@ -208,28 +233,23 @@ def share_channel(samples, mu0, kappa0, alpha0, beta0, merge_bias: float = 0.0) 
         A partition of ``range(len(samples))``, each group ascending, groups
         ordered by their first task.
     """
+    stats = [_statistics(np.atleast_2d(np.asarray(s, dtype=float))) for s in samples]
     groups = [[t] for t in range(len(samples))]
-    evidence = {}
-
-    def log_evidence(group):
-        key = tuple(sorted(group))
-        if key not in evidence:
-            evidence[key] = nig_log_evidence(np.concatenate([samples[t] for t in key]), mu0, kappa0, alpha0, beta0)
-        return evidence[key]
-
+    n, s1, s2 = (np.array([s[i] for s in stats]) for i in range(3))  # per group: count, sum, sum of squares
+    own = _log_evidence_of(n, s1, s2, mu0, kappa0, alpha0, beta0)
     while len(groups) > 1:
-        best_gain, best_pair = 0.0, None
-        for i in range(len(groups)):
-            for j in range(i + 1, len(groups)):
-                gain = (log_evidence(groups[i] + groups[j]) - log_evidence(groups[i]) - log_evidence(groups[j])
-                        + merge_bias)
-                if gain > best_gain:
-                    best_gain, best_pair = gain, (i, j)
-        if best_pair is None:
+        # the evidence of every pair's union at once, from the groups' sufficient statistics
+        union = _log_evidence_of(n[:, None] + n[None, :], s1[:, None] + s1[None, :], s2[:, None] + s2[None, :],
+                                 mu0, kappa0, alpha0, beta0)
+        gain = union - own[:, None] - own[None, :] + merge_bias
+        gain[np.tril_indices(len(groups))] = -np.inf
+        i, j = np.unravel_index(int(np.argmax(gain)), gain.shape)
+        if not gain[i, j] > 0.0:
             break
-        i, j = best_pair
         groups[i] = sorted(groups[i] + groups[j])
         del groups[j]
+        n[i], s1[i], s2[i], own[i] = n[i] + n[j], s1[i] + s1[j], s2[i] + s2[j], union[i, j]
+        n, s1, s2, own = (np.delete(a, j, axis=0) for a in (n, s1, s2, own))
     return sorted(groups)
 
 
@@ -283,7 +303,8 @@ def fit_shared_regions(
         for scale in scales:
             hyper = prior.hyperparameters(contexts[:, part], name, scale)
             groups = share_channel(samples, *hyper, prior.merge_bias)
-            evidence = sum(nig_log_evidence(np.concatenate([samples[t] for t in g]), *hyper) for g in groups)
+            evidence = float(sum(_log_evidence_of(*_statistics(np.concatenate([samples[t] for t in g])), *hyper)
+                                 for g in groups))
             if best is None or evidence > best[0]:
                 best = (evidence, groups, hyper)
         _, shared[name], hyper = best

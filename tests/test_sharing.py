@@ -219,3 +219,14 @@ def test_tasks_alike_in_a_channel_with_all_its_variance_within_tasks_share_it_ov
             together[channel] += fit_shared_regions(x, labels, 5, {channel: slice(0, 2)}).shared[channel] == [[0, 1, 2, 3, 4]]
     assert together["hand"] >= 45, together
     assert together["hand"] > together["speech"], together
+
+
+def test_the_evidence_from_sufficient_statistics_is_the_evidence_of_the_samples():
+    from imitlang.sharing import _log_evidence_of, _statistics
+
+    rng = np.random.default_rng(8)
+    for n in (1, 2, 7):
+        x = rng.normal(3.0, 0.2, size=(n, 3))
+        mu0, beta0 = np.array([0.1, 3.0, -1.0]), np.array([0.4, 0.2, 0.9])
+        assert _log_evidence_of(*_statistics(x), mu0, 0.3, 2.0, beta0) == pytest.approx(
+            nig_log_evidence(x, mu0, 0.3, 2.0, beta0), abs=1e-9)

@@ -300,3 +300,12 @@ def test_dtw_barycenter_is_the_mean_of_the_aligned_frames():
             total[i] += s[j]
             count[i] += 1
     np.testing.assert_allclose(dtw_barycenter(seqs, init, n_iter=1), total / count[:, None], rtol=1e-10)
+
+
+def test_the_compiled_dtw_is_librosa_s():
+    """The compiled accumulation against librosa.sequence.dtw (same steps, weights and normalisation)."""
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        x = rng.normal(size=(int(rng.integers(1, 40)), 5))
+        y = rng.normal(size=(int(rng.integers(1, 40)), 5))
+        assert dtw_distance(x, y) == pytest.approx(dtw_distance(x, y, compiled=False), rel=1e-12, abs=1e-12)

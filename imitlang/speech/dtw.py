@@ -12,8 +12,11 @@ Why not the unweighted pattern normalised by path length: it lets the path
 linger in cheap regions, so that two different words that share a long
 stretch of similar frames look alike (docs/speech.md measures both).
 
-The accumulation and backtracking run in ``librosa.sequence.dtw`` (numba);
-librosa is imported lazily.
+The distance runs compiled (:mod:`imitlang.jit`: frame costs and the
+accumulation in one pass, two rows of memory); the alignment itself, which
+the barycentre needs, comes from ``librosa.sequence.dtw`` (numba, imported
+lazily), which ``dtw_distance(..., compiled=False)`` also uses, the plain
+implementation the tests compare the compiled one with.
 
 References
 ----------
@@ -26,6 +29,8 @@ References
 
 import numpy as np
 from scipy.spatial.distance import cdist
+
+from ..jit import njit
 
 _STEP_WEIGHTS = np.array([2.0, 1.0, 1.0])  # for librosa's steps (1,1), (0,1), (1,0)
 
@@ -53,13 +58,15 @@ def _dtw(x, y, backtrack):
     return float(acc[-1, -1] / (x.shape[0] + y.shape[0])), path
 
 
-def dtw_distance(x, y):
+def dtw_distance(x, y, compiled=True):
     """Normalised DTW distance between two trajectories.
 
     Parameters
     ----------
     x : array, shape (n_frames_x, n_features)
     y : array, shape (n_frames_y, n_features)
+    compiled : bool
+        The compiled accumulation (default), or librosa's.
 
     Returns
     -------
@@ -67,7 +74,40 @@ def dtw_distance(x, y):
         Accumulated weighted Euclidean cost of the optimal alignment divided
         by ``n_frames_x + n_frames_y``; >= 0.
     """
-    return _dtw(x, y, backtrack=False)[0]
+    if not compiled:
+        return _dtw(x, y, backtrack=False)[0]
+    x = _check_trajectory(x, "x")
+    y = _check_trajectory(y, "y")
+    if x.shape[1] != y.shape[1]:
+        raise ValueError(f"trajectories have different feature counts: {x.shape[1]} and {y.shape[1]}")
+    return float(_accumulated(np.ascontiguousarray(x), np.ascontiguousarray(y)) / (x.shape[0] + y.shape[0]))
+
+
+@njit
+def _accumulated(x, y):
+    """Accumulated cost of the best alignment: steps (1,1) weight 2, (1,0) and (0,1) weight 1, as librosa's."""
+    n, m = x.shape[0], y.shape[0]
+    d = x.shape[1]
+    prev = np.empty(m)
+    row = np.empty(m)
+    for i in range(n):
+        for j in range(m):
+            s = 0.0
+            for k in range(d):
+                diff = x[i, k] - y[j, k]
+                s += diff * diff
+            cost = np.sqrt(s)
+            if i == 0 and j == 0:
+                best = cost
+            elif i == 0:
+                best = row[j - 1] + cost
+            elif j == 0:
+                best = prev[j] + cost
+            else:
+                best = min(prev[j - 1] + 2.0 * cost, prev[j] + cost, row[j - 1] + cost)
+            row[j] = best
+        prev, row = row, prev
+    return prev[m - 1]
 
 
 def dtw_path(x, y):
