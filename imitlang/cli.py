@@ -31,8 +31,9 @@ def _evaluate_one(job: tuple) -> dict:
     args, seed = job
     from .experiment import run_seed
 
-    scenario, config, hearing = experiment_setup(args)
+    scenario, config, hearing = experiment_setup(args, seed)
     record = run_seed(scenario, seed, config, hearing, method=args.method)
+    record["trigger_words"] = scenario.trigger_words
     record["speech_source"] = hearing.description()
     return record
 
@@ -102,6 +103,32 @@ def cmd_sweep(args: argparse.Namespace) -> int:
               f"reproduction {p['reproduction']:.1%}")
         print("  worst cell: " + "; ".join(f"{m} {v:.0%} ({c})" for m, (c, v) in s["worst_cell"].items()))
     print(f"wrote {path}")
+    return 0
+
+
+def cmd_speech_eval(args: argparse.Namespace) -> int:
+    from .hearing.evaluation import identify_words
+
+    if args.speech != "audio":
+        raise ValueError("speech-eval measures hearing: --speech must be audio")
+    scenario, _, _ = experiment_setup(args, args.seeds[0])  # fail early on bad options
+
+    def make(seed):
+        scenario, _, hearing = experiment_setup(args, seed)
+        return scenario, hearing
+
+    started = time.time()
+    result = identify_words(make, scenario, args.seeds, args.utterances)
+    print(f"{'seed':>4}  {'words':<24} {'prototype':>9} {'demos':>6}  prototypes' words")
+    for s in result["seeds"]:
+        print(f"{s['seed']:>4}  {','.join(s['trigger_words']):<24} {s['prototype']:>9.3f} {s['demonstrations']:>6.3f}"
+              f"  {','.join(s['prototype_words'])}")
+    print(f"identified by the nearest prototype: {result['prototype']:.3f}; nearest demonstrations' word: "
+          f"{result['demonstrations']:.3f} ({len(args.seeds)} seeds, {args.utterances} utterances of each word, "
+          f"{time.time() - started:.0f} s)")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -225,6 +252,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeat", type=int, default=100)
     bench.add_argument("--json", default=None, help="write the numbers here")
     bench.set_defaults(func=cmd_bench)
+
+    se = sub.add_parser("speech-eval", help="how well the learner's hearing identifies the trigger words")
+    add_experiment_options(se)
+    se.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-9"))
+    se.add_argument("--utterances", type=positive_int, default=20, help="new utterances of each word per seed")
+    se.add_argument("--json", default=None)
+    se.set_defaults(func=cmd_speech_eval)
 
     gr = sub.add_parser("group", help="group demonstrations from a file (.npz, .csv or .jsonl)")
     gr.add_argument("file")

@@ -65,6 +65,9 @@ class LearnerConfig:
         taken again with these regions until they agree
         (:func:`imitlang.sharing.speech_background_regions`). False: the
         regions found first select, and give the verdicts.
+    hearing : {"default", "printed"}
+        How the learner hears (II-A): with the speech source's measured
+        encoder, or as printed (:class:`imitlang.speech.prototypes.PrintedSpeechEncoder`).
     """
 
     name: str
@@ -78,8 +81,11 @@ class LearnerConfig:
     n_components: int = 2
     speech_switch_threshold: float = 0.4
     speech_background: bool = False
+    hearing: str = "default"
 
     def __post_init__(self) -> None:
+        if self.hearing not in ("default", "printed"):
+            raise ValueError(f"hearing must be 'default' or 'printed', got {self.hearing!r}")
         if self.regions not in ("separate", "shared"):
             raise ValueError(f"regions must be 'separate' or 'shared', got {self.regions!r}")
 
@@ -91,6 +97,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             framings=FRAMINGS, velocity_weight=1.0, compare_points=10, preference="printed", push="printed"
         ),
         variance_floor=0.0,
+        hearing="printed",
     ),
     "default": LearnerConfig(
         name="default",

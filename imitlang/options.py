@@ -86,14 +86,49 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
                         help="audio through MFCC and DTW, or the label-derived oracle (an ablation)")
     parser.add_argument("--speech-dir", default=None, help="take every sound from this directory of WAV files")
     parser.add_argument("--trigger-words", default=None,
-                        help="comma-separated words replacing the scenario's trigger words, in order")
+                        help="comma-separated words replacing the scenario's trigger words, in order; 'random': "
+                             "other words for every seed, from the vocabulary (or the words of --speech-dir)")
+    parser.add_argument("--speakers", default=None,
+                        help="comma-separated speakers of --speech-dir: use only theirs, as if it held nothing else")
     parser.add_argument("--prototype-speakers", default=None,
                         help="comma-separated speakers of --speech-dir used only for the speech prototypes; "
                              "utterances come from the other speakers")
 
 
-def experiment_setup(args: argparse.Namespace):
+#: ``--trigger-words random`` draws a seed's words from this stream of it.
+RANDOM_WORDS_STREAM = 7919
+
+
+def random_trigger_words(scenario: Scenario, seed: int, speech_dir: str | None = None,
+                         speakers: list[str] | None = None) -> list[str]:
+    """As many different words as the scenario has trigger words, drawn for ``seed``: from the trigger
+    vocabulary (:data:`imitlang.vocabulary.TRIGGER_VOCABULARY`), or from the words of a speech folder."""
+    import numpy as np
+
+    from .vocabulary import TRIGGER_VOCABULARY, random_words
+
+    vocabulary = TRIGGER_VOCABULARY
+    if speech_dir is not None:
+        from .speech.sources import WavDirectorySource
+
+        source = WavDirectorySource(speech_dir, speakers=speakers, check=False)
+        # leave at least one word of the folder to be the other tasks' "other word"
+        vocabulary = tuple(source.words())
+        if len(vocabulary) <= len(scenario.trigger_words):
+            raise ValueError(f"--trigger-words random: {speech_dir} has {len(vocabulary)} words, "
+                             f"the scenario needs {len(scenario.trigger_words)} and one more")
+    rng = np.random.default_rng(np.random.SeedSequence([seed, RANDOM_WORDS_STREAM]))
+    return random_words(len(scenario.trigger_words), rng, vocabulary)
+
+
+def experiment_setup(args: argparse.Namespace, seed: int | None = None):
     """Scenario, learner config and hearing from the options of :func:`add_experiment_options`.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+    seed : int, optional
+        The seed of the experiment, for ``--trigger-words random`` (0 when not given).
 
     Returns
     -------
@@ -105,8 +140,12 @@ def experiment_setup(args: argparse.Namespace):
     from .learner import learner_config
 
     scenario: Scenario = load_scenario(args.scenario)
-    words = split_list(args.trigger_words)
-    if words:
-        scenario = scenario.with_trigger_words(words)
-    hearing = make_hearing(scenario, args.speech, args.speech_dir, split_list(args.prototype_speakers))
-    return scenario, learner_config(args.variant), hearing
+    config = learner_config(args.variant)
+    speakers = split_list(getattr(args, "speakers", None))
+    if args.trigger_words == "random":
+        scenario = scenario.with_trigger_words(random_trigger_words(scenario, seed or 0, args.speech_dir, speakers))
+    elif args.trigger_words:
+        scenario = scenario.with_trigger_words(split_list(args.trigger_words))
+    hearing = make_hearing(scenario, args.speech, args.speech_dir, split_list(args.prototype_speakers), speakers,
+                           printed=config.hearing == "printed")
+    return scenario, config, hearing

@@ -82,7 +82,7 @@ def await_outcome(bus: Service, episode: int, timeout: float) -> EpisodeOutcome:
 
 def run(args, bus: Service, recorder: Recorder) -> dict:
     """The experiment for one seed over the bus; returns the results record."""
-    scenario, config, hearing = experiment_setup(args)
+    scenario, config, hearing = experiment_setup(args, args.seed)
     keys = bus.keys
     bus.state = "waiting for the learner and the robot"
     wait_for_peers(bus, {"learner", "robot"}, args.wait)

@@ -59,7 +59,7 @@ def default_run_id(seed: int) -> str:
 def _experiment_argv(args) -> list[str]:
     argv = ["--scenario", str(args.scenario), "--variant", args.variant, "--speech", args.speech,
             "--seed", str(args.seed)]
-    for option in ("speech_dir", "trigger_words", "prototype_speakers"):
+    for option in ("speech_dir", "trigger_words", "speakers", "prototype_speakers"):
         value = getattr(args, option, None)
         if value:
             argv += ["--" + option.replace("_", "-"), str(value)]

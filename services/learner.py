@@ -98,7 +98,7 @@ class LearnerService:
     def speech_encoder(self):
         """The speech prototypes, learned on first use from the environment sounds received."""
         if self.encoder is None:
-            from imitlang.speech.prototypes import SpeechEncoder
+            from imitlang.speech.prototypes import encoder_from_settings
             from imitlang.speech.sound import Sound
 
             if self.setup is None or self.setup.encoder is None:
@@ -108,7 +108,8 @@ class LearnerService:
             if len(sounds) < 2:
                 raise ValueError(f"{len(sounds)} environment sounds received; the speech prototypes need at least 2")
             self.bus.state = "learning speech prototypes"
-            self.encoder = SpeechEncoder(**self.setup.encoder).fit(sounds, SeedStreams.from_seed(self.setup.seed).prototypes)
+            self.encoder = encoder_from_settings(self.setup.encoder).fit(
+                sounds, SeedStreams.from_seed(self.setup.seed).prototypes)
             log(ROLE, f"learned {self.encoder.k} speech prototypes from {len(sounds)} environment sounds")
             self.recorder.sounds([p.wave for p in self.encoder.prototype_sounds_],
                                  [f"prototype_{i}" for i in range(self.encoder.k)], prefix="speech/prototypes")

@@ -247,3 +247,83 @@ def test_synthesis_is_the_same_in_another_process_whatever_it_did_before():
 
     here = hashlib.md5(synthesize("triangle", "en+f3", 145, 56, 53)[0].tobytes()).hexdigest()
     assert runs == {here}
+
+
+def test_speech_commands_layout_speakers_rates_and_channels(tmp_path):
+    """One folder per word, speakers from {speaker}_nohash_{n}.wav, any rate and format soundfile reads."""
+    import soundfile
+
+    rng = np.random.default_rng(0)
+    for word in ("yes", "no"):
+        (tmp_path / word).mkdir()
+        for speaker, rate, subtype, channels in (("0a7c2a8d", 16000, "PCM_16", 1), ("b3f9c1e2", 44100, "PCM_24", 2)):
+            for n in range(2):
+                wave = 0.1 * rng.standard_normal((rate // 4, channels))
+                soundfile.write(str(tmp_path / word / f"{speaker}_nohash_{n}.wav"), wave, rate, subtype=subtype)
+        soundfile.write(str(tmp_path / word / "unnamed.wav"), 0.1 * rng.standard_normal(4000), 8000)
+    src = WavDirectorySource(tmp_path)
+    assert src.words() == ["no", "yes"] and src.speakers() == ["0a7c2a8d", "b3f9c1e2"]
+    sound = src.utterance("yes", rng)
+    assert sound.wave.ndim == 1 and sound.sample_rate in (8000, 16000, 44100)
+    only = WavDirectorySource(tmp_path, speakers=["b3f9c1e2"])
+    assert only.speakers() == ["b3f9c1e2"] and all(only.utterance("no", rng).speaker == "b3f9c1e2"
+                                                   for _ in range(2))
+    with pytest.raises(ValueError, match="unknown speakers"):
+        WavDirectorySource(tmp_path, speakers=["nobody"])
+
+
+def test_an_unreadable_recording_is_named_before_anything_starts(tmp_path, capsys):
+    from imitlang.cli import main
+
+    _write_wavs(tmp_path, ("1_ann_0.wav", "1_ann_1.wav", "2_ann_0.wav", "3_ann_0.wav"))
+    (tmp_path / "2_ann_1.wav").write_bytes(b"RIFF not really a wave file")
+    with pytest.raises(ValueError, match="2_ann_1.wav"):
+        WavDirectorySource(tmp_path)
+    assert main(["evaluate", "--seeds", "0", "--speech-dir", str(tmp_path), "--trigger-words", "1,2,3"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "2_ann_1.wav" in err and len(err.splitlines()) == 1
+
+
+def test_the_paper_variant_hears_as_printed(tmp_path):
+    """k-medoids of MFCC trajectories under DTW, the medoids as prototypes, exp(-d / scale) similarities."""
+    from imitlang.hearing import make_hearing
+    from imitlang.scenario import load_scenario
+    from imitlang.speech.prototypes import PrintedSpeechEncoder, encoder_from_settings
+
+    _write_wavs(tmp_path, tuple(f"{w}_ann_{i}.wav" for w in "123456" for i in range(25)), sr=4000)
+    scenario = load_scenario("paper2010").with_trigger_words(["1", "2", "3"])
+    hearing = make_hearing(scenario, "audio", tmp_path, printed=True)
+    speech = hearing.hear_demonstrations(["1", None, "3", "2"], np.random.default_rng(3), np.random.default_rng(4))
+    encoder = hearing.encoder
+    assert isinstance(encoder, PrintedSpeechEncoder)
+    assert all(np.array_equal(p, encoder.trajectory(s)) for p, s in zip(encoder.prototypes_, encoder.prototype_sounds_))
+    d = encoder.distances(hearing.demonstration_sounds[0])
+    np.testing.assert_allclose(speech[0], np.exp(-d / encoder.scale_))
+    again = encoder_from_settings(hearing.encoder_settings).fit(hearing.environment, np.random.default_rng(4))
+    np.testing.assert_array_equal(again.prototype_indices_, encoder.prototype_indices_)
+    assert hearing.description()["printed"] is True
+    with pytest.raises(ValueError, match="unknown speech encoder"):
+        encoder_from_settings({"encoder": "Whisper"})
+
+
+def test_random_trigger_words_differ_by_seed_and_come_from_the_vocabulary():
+    from imitlang.options import random_trigger_words
+    from imitlang.scenario import load_scenario
+    from imitlang.vocabulary import TRIGGER_VOCABULARY
+
+    scenario = load_scenario("paper2010")
+    words = [random_trigger_words(scenario, seed) for seed in range(5)]
+    assert all(len(set(w)) == 3 and set(w) <= set(TRIGGER_VOCABULARY) for w in words)
+    assert len({tuple(w) for w in words}) == 5 and words[0] == random_trigger_words(scenario, 0)
+
+
+def test_speech_eval_reports_identification(tmp_path, capsys):
+    from imitlang.cli import main
+
+    _write_wavs(tmp_path, tuple(f"{w}_ann_{i}.wav" for w in "0123456789" for i in range(30)), sr=4000)
+    out = tmp_path / "id.json"
+    assert main(["speech-eval", "--seeds", "0", "--utterances", "3", "--speech-dir", str(tmp_path),
+                 "--trigger-words", "1,2,3", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert 0 <= result["prototype"] <= 1 and set(result["per_word"]) == {"1", "2", "3"}
+    assert "identified by the nearest prototype" in capsys.readouterr().out

@@ -22,6 +22,8 @@ def make_hearing(
     speech: str = "audio",
     speech_dir: str | Path | None = None,
     prototype_speakers: list[str] | None = None,
+    speakers: list[str] | None = None,
+    printed: bool = False,
 ) -> Hearing:
     """The hearing of an experiment.
 
@@ -37,6 +39,11 @@ def make_hearing(
     prototype_speakers : list of str, optional
         Learn the prototypes only from these speakers (of a directory source);
         utterances then come from the others.
+    speakers : list of str, optional
+        Use only these speakers of a directory source, as if it held nothing else.
+    printed : bool
+        Hear as section II-A prints it (:class:`~imitlang.speech.prototypes.PrintedSpeechEncoder`,
+        the ``paper`` variant) rather than with the default's encoder.
 
     Raises
     ------
@@ -57,6 +64,8 @@ def make_hearing(
         options = {"path": str(directory)}
         if prototype_speakers:
             options["prototype_speakers"] = list(prototype_speakers)
+        if speakers:
+            options["speakers"] = list(speakers)
         source = make_source("directory", **options)
         missing = [w for w in scenario.trigger_words if w not in source.words()]
         if missing:
@@ -65,4 +74,4 @@ def make_hearing(
             )
     else:
         source = make_source("synthesizer")
-    return AudioHearing(source, scenario.trigger_words, spec.environment_sounds, spec.prototypes)
+    return AudioHearing(source, scenario.trigger_words, spec.environment_sounds, spec.prototypes, printed)

@@ -11,8 +11,6 @@ recording is heard twice in one experiment.
 
 from __future__ import annotations
 
-from dataclasses import fields
-
 import numpy as np
 
 __all__ = ["AudioHearing"]
@@ -30,6 +28,9 @@ class AudioHearing:
         Environment sounds sampled before learning (II-A: 50).
     k : int
         Number of speech prototypes (II-A: 3).
+    printed : bool
+        Hear as II-A prints it (:class:`~imitlang.speech.prototypes.PrintedSpeechEncoder`)
+        instead of with the default's encoder and the source's settings.
 
     Attributes
     ----------
@@ -41,11 +42,13 @@ class AudioHearing:
         The utterance heard during each demonstration.
     """
 
-    def __init__(self, source, trigger_words: list[str], n_environment: int = 50, k: int = 3) -> None:
+    def __init__(self, source, trigger_words: list[str], n_environment: int = 50, k: int = 3,
+                 printed: bool = False) -> None:
         self.source = source
         self.trigger_words = list(trigger_words)
         self.n_environment = n_environment
         self.k = k
+        self.printed = printed
         self.encoder = None
         self.environment: list = []
         self.demonstration_sounds: list = []
@@ -73,14 +76,15 @@ class AudioHearing:
         -------
         speech : array, shape (n_demos, k)
         """
-        from ..speech.prototypes import SpeechEncoder
+        from ..speech.prototypes import PrintedSpeechEncoder, SpeechEncoder
 
         words = list(words)
         for w in words:
             if w is not None and w not in self.trigger_words:
                 raise ValueError(f"demonstration word {w!r} is not one of the trigger words {self.trigger_words}")
         self.environment = self.source.environment_sample(self.n_environment, self.trigger_words, rng)
-        self.encoder = SpeechEncoder(k=self.k, **dict(self.source.encoder_options))
+        self.encoder = (PrintedSpeechEncoder(k=self.k) if self.printed
+                        else SpeechEncoder(k=self.k, **dict(self.source.encoder_options)))
         self.encoder.fit(self.environment, rng if encoder_rng is None else encoder_rng)
         others = iter(self.source.random_other_words(self.trigger_words, words.count(None), rng))
         self.demonstration_sounds = [self.utter(next(others) if w is None else w, rng) for w in words]
@@ -111,10 +115,11 @@ class AudioHearing:
 
     @property
     def encoder_settings(self) -> dict:
-        """What a :class:`~imitlang.speech.prototypes.SpeechEncoder` needs to learn the same
-        prototypes from the same environment sounds."""
-        encoder = self._fitted_encoder()
-        return {f.name: getattr(encoder, f.name) for f in fields(encoder)}
+        """What an encoder needs to learn the same prototypes from the same environment sounds
+        (:func:`~imitlang.speech.prototypes.encoder_from_settings` makes it)."""
+        from ..speech.prototypes import encoder_settings
+
+        return encoder_settings(self._fitted_encoder())
 
     def description(self) -> dict:
         """The results' ``speech`` field: source, encoder, environment make-up, prototypes."""

@@ -505,3 +505,118 @@ class SpeechEncoder:
                          "energy_weight": self.energy_weight, "plp_order": self.plp_order},
             "scale": getattr(self, "scale_", None),
         }
+
+
+@dataclass
+class PrintedSpeechEncoder:
+    """Section II-A as printed: MFCC trajectories, k-means with DTW, DTW similarities to the prototypes.
+
+    The ``paper`` variant's hearing. The text gives the pieces and not every
+    detail; the readings:
+
+    * "MFCC trajectories": ``n_mfcc`` coefficients a frame, c0 (loudness)
+      left out, each normalised over the utterance, the silence around the
+      word trimmed (:func:`~imitlang.speech.mfcc.mfcc_trajectory`'s defaults);
+    * "a k-means algorithm where the similarity measure ... is Dynamic Time
+      Warping": k-medoids over the DTW distances (:func:`kmedoids`), its exact
+      form, since sequences of different lengths have no mean; the prototypes
+      are the medoids;
+    * "the similarity between this trajectory and the trajectory of the k
+      prototypes is computed using DTW": no formula is given; the similarity
+      is ``exp(-d_j / scale)``, ``scale`` the median DTW distance between two
+      environment sounds, which is 1 for a sound equal to the prototype and
+      falls with the distance.
+
+    Parameters
+    ----------
+    k : int, default 3
+    n_mfcc : int, default 13
+    n_restarts : int, default 10
+        k-medoids restarts.
+
+    Attributes
+    ----------
+    prototypes_ : list of k arrays, each (n_frames_j, n_mfcc)
+    prototype_sounds_ : list of k Sound
+    prototype_indices_ : array, shape (k,)
+    labels_ : array, shape (n_sounds,)
+    scale_ : float
+    distances_ : array, shape (n_sounds, n_sounds)
+    """
+
+    k: int = 3
+    n_mfcc: int = 13
+    n_restarts: int = 10
+
+    def trajectory(self, sound):
+        """MFCC trajectory of a sound, shape (n_frames, n_mfcc)."""
+        return mfcc_trajectory(sound.wave, sound.sample_rate, self.n_mfcc)
+
+    def fit(self, sounds, rng=None):
+        """k-medoids of the environment sounds under DTW; the medoids are the prototypes."""
+        sounds = list(sounds)
+        if len(sounds) < self.k:
+            raise ValueError(f"need at least k={self.k} sounds to fit, got {len(sounds)}")
+        rng = np.random.default_rng(0) if rng is None else rng
+        trajectories = [self.trajectory(s) for s in sounds]
+        d = pairwise_dtw(trajectories)
+        medoids, labels, _ = kmedoids(d, self.k, rng=rng, n_restarts=self.n_restarts)
+        off = d[np.triu_indices(len(sounds), 1)]
+        scale = float(np.median(off)) if off.size else 0.0
+        self.scale_ = scale if scale > 0 else 1.0
+        self.distances_ = d
+        self.prototype_indices_ = medoids
+        self.labels_ = labels
+        self.prototypes_ = [trajectories[i] for i in medoids]
+        self.prototype_sounds_ = [sounds[i] for i in medoids]
+        return self
+
+    def distances(self, sound):
+        """DTW distances of a sound to the k prototypes, shape (k,)."""
+        if not hasattr(self, "prototypes_"):
+            raise RuntimeError("PrintedSpeechEncoder is not fitted: call fit(sounds, rng) first")
+        return dtw_to_many(self.trajectory(sound), self.prototypes_)
+
+    def encode(self, sound):
+        """``exp(-d_j / scale_)`` for the k prototypes, shape (k,)."""
+        return np.exp(-self.distances(sound) / self.scale_)
+
+    def encode_many(self, sounds):
+        sounds = list(sounds)
+        return np.stack([self.encode(s) for s in sounds]) if sounds else np.zeros((0, self.k))
+
+    def nearest_prototype(self, sound):
+        return int(np.argmin(self.distances(sound)))
+
+    def description(self):
+        return {"prototype": "medoid", "similarity": "exp(-dtw / scale)", "clustering": "kmedoids",
+                "features": {"n_mfcc": self.n_mfcc, "normalise": "utterance"},
+                "scale": getattr(self, "scale_", None), "printed": True}
+
+
+_ENCODERS = {"SpeechEncoder": SpeechEncoder, "PrintedSpeechEncoder": PrintedSpeechEncoder}
+
+
+def encoder_settings(encoder) -> dict:
+    """What makes the same encoder, unfitted: its class's name and its parameters (JSON-able)."""
+    from dataclasses import fields
+
+    return {"encoder": type(encoder).__name__, **{f.name: getattr(encoder, f.name) for f in fields(encoder)}}
+
+
+def encoder_from_settings(settings: dict):
+    """The encoder of :func:`encoder_settings` (a bare dict of parameters is a :class:`SpeechEncoder`'s).
+
+    Raises
+    ------
+    ValueError
+        For an unknown encoder or parameter.
+    """
+    settings = dict(settings)
+    name = settings.pop("encoder", "SpeechEncoder")
+    if name not in _ENCODERS:
+        raise ValueError(f"unknown speech encoder {name!r}; known: {sorted(_ENCODERS)}")
+    try:
+        return _ENCODERS[name](**settings)
+    except TypeError as exc:
+        raise ValueError(f"speech encoder settings: {exc}") from None

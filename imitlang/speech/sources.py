@@ -202,6 +202,47 @@ class SpeechSource:
 
 
 _FSDD_NAME = re.compile(r"^(?P<word>[^_]+)_(?P<speaker>.+)_(?P<take>[^_]+)$")
+_COMMANDS_NAME = re.compile(r"^(?P<speaker>[^_]+)_nohash_(?P<take>.+)$")
+
+
+def _entries_by_name(directory):
+    """(file, word, speaker) of every recording whose place names its word.
+
+    ``{word}_{speaker}_{take}.wav`` (the Free Spoken Digit Dataset), anywhere
+    below ``directory``; or, when there is none, one folder per word
+    (``DIR/{word}/*.wav``, the Speech Commands layout), the speaker taken from
+    a ``{speaker}_nohash_{n}.wav`` name and unknown (None) otherwise.
+    """
+    files = sorted(Path(directory).rglob("*.wav"))
+    named = [(f, m["word"], m["speaker"]) for f in files
+             if (m := _FSDD_NAME.match(f.stem)) and not _COMMANDS_NAME.match(f.stem)]
+    if named:
+        return named
+    folders = []
+    for f in files:
+        if f.parent != Path(directory) and f.parent.parent == Path(directory):
+            m = _COMMANDS_NAME.match(f.stem)
+            folders.append((f, f.parent.name, m["speaker"] if m else None))
+    return folders
+
+
+def _check_readable(entries):
+    """Every recording's header can be read (a bad file is found before any experiment starts).
+
+    Raises
+    ------
+    ValueError
+        Naming the first file that cannot be read and why.
+    """
+    import soundfile
+
+    for f, _, _ in entries:
+        try:
+            info = soundfile.info(str(f))
+        except Exception as exc:  # noqa: BLE001 - soundfile raises several kinds
+            raise ValueError(f"cannot read the recording {str(f)!r}: {str(exc).splitlines()[0]}") from None
+        if info.frames == 0:
+            raise ValueError(f"the recording {str(f)!r} holds no samples")
 
 
 def _read_mapping(path, directory):
@@ -236,9 +277,12 @@ class WavDirectorySource(SpeechSource):
     """Recorded speech from a directory of WAV files.
 
     Files named ``{word}_{speaker}_{take}.wav`` (the Free Spoken Digit
-    Dataset layout) are understood without configuration. Other layouts need
-    a mapping file, JSON or CSV, naming each file (relative to ``path``) with
-    its word and speaker::
+    Dataset layout), or one folder per word (``DIR/{word}/*.wav``, the Speech
+    Commands layout, the speaker taken from ``{speaker}_nohash_{n}.wav`` names
+    and unknown otherwise), are understood without configuration. Any sample
+    rate and sample format ``soundfile`` reads, mono or several channels
+    (averaged), are taken. Other layouts need a mapping file, JSON or CSV,
+    naming each file (relative to ``path``) with its word and speaker::
 
         {"a/rec01.wav": {"word": "flower", "speaker": "ann"}, ...}
         [{"file": "a/rec01.wav", "word": "flower", "speaker": "ann"}, ...]
@@ -260,6 +304,12 @@ class WavDirectorySource(SpeechSource):
         Speaker hold-out: the environment sample comes only from these
         speakers and utterances only from the others (or from
         ``utterance_speakers`` if given).
+    speakers : sequence of str, optional
+        Use only these speakers' recordings, as if the directory held nothing
+        else (environment, demonstrations and scenes alike).
+    check : bool
+        Read every file's header now, so that an unreadable one is refused
+        before an experiment starts.
     utterance_speakers : sequence of str, optional
         Speakers that utterances come from (default: all, or all but
         ``prototype_speakers``).
@@ -280,7 +330,8 @@ class WavDirectorySource(SpeechSource):
     the relative energy contour and 5-pole PLP cepstra of noise-subtracted bands
     (:class:`~imitlang.speech.prototypes.SpeechEncoder`; measured in docs/speech.md)."""
 
-    def __init__(self, path, mapping_file=None, prototype_speakers=None, utterance_speakers=None):
+    def __init__(self, path, mapping_file=None, prototype_speakers=None, utterance_speakers=None, speakers=None,
+                 check=True):
         self.path = Path(path)
         if not self.path.is_dir():
             raise FileNotFoundError(f"speech directory {str(self.path)!r} does not exist")
@@ -289,15 +340,20 @@ class WavDirectorySource(SpeechSource):
             mapping = _read_mapping(mapping_file, self.path)
             entries = [(self.path / f, w, s) for f, (w, s) in sorted(mapping.items())]
         else:
-            entries = []
-            for f in sorted(self.path.rglob("*.wav")):
-                m = _FSDD_NAME.match(f.stem)
-                if m:
-                    entries.append((f, m["word"], m["speaker"]))
+            entries = _entries_by_name(self.path)
         if not entries:
             raise FileNotFoundError(
-                f"no WAV file named {{word}}_{{speaker}}_{{take}}.wav in {str(self.path)!r} "
-                "(give a mapping_file for another layout)")
+                f"no WAV file named {{word}}_{{speaker}}_{{take}}.wav, nor folders of one word each "
+                f"(DIR/{{word}}/*.wav), in {str(self.path)!r} (give a mapping_file for another layout)")
+        present = sorted({s for _, _, s in entries if s is not None})
+        if speakers is not None:
+            unknown = [s for s in speakers if s not in present]
+            if unknown:
+                raise ValueError(f"unknown speakers {unknown}; speakers present: {present}")
+            entries = [e for e in entries if e[2] in set(speakers)]
+        if check:
+            _check_readable(entries)
+        self.speakers_kept = None if speakers is None else list(speakers)
         self._entries = entries
         self._used = set()
         speakers = sorted({s for _, _, s in entries if s is not None})
@@ -379,6 +435,7 @@ class WavDirectorySource(SpeechSource):
             "n_recordings": len(self._entries),
             "words": self.words(),
             "speakers": self.speakers(),
+            "speakers_kept": self.speakers_kept,
             "prototype_speakers": self.prototype_speakers,
             "utterance_speakers": self.utterance_speakers,
             "environment": {"trigger_fraction": TRIGGER_FRACTION,
