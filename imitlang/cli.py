@@ -4,7 +4,7 @@ Experiment commands, in this process: ``evaluate`` (the paper's experiment
 over many seeds, a worker process per core), ``bench`` and ``scenario``.
 Distributed commands, over a Zenoh router: ``run`` (a local router and the
 three roles as processes), ``router``, ``learner``, ``robot``,
-``demonstrator`` and ``status``; their handlers import
+``demonstrator``, ``status`` and ``credentials``; their handlers import
 :mod:`imitlang.services` (and with it Zenoh) only when they run.
 """
 
@@ -290,6 +290,8 @@ def build_parser() -> argparse.ArgumentParser:
         ("demonstrator", "demonstrator", service_options.add_demonstrator_options,
          "the demonstrator role (drives the experiment, writes the results)"),
         ("status", "status", service_options.add_status_options, "ask the roles of a run what they hold and do"),
+        ("credentials", "security", service_options.add_credentials_options,
+         "write a router configuration with authentication and access control, and each role's credentials"),
     )
     for name, module, add_options, text in services:
         p = sub.add_parser(name, help=text, description=text)

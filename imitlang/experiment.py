@@ -50,7 +50,7 @@ def run_seed(
     streams = SeedStreams.from_seed(seed)
     demos, plan = make_demonstrations(scenario, hearing, streams)
     truth = [t.name for t in plan]
-    learner = Learner(config, streams.learner)
+    learner = Learner(config, streams.learner, seed)
     for d in demos:
         learner.add_demonstration(d)
     result = learner.learn(observer, method, n_tasks=len(scenario.tasks))
@@ -61,7 +61,7 @@ def run_seed(
         selection = learner.select(scene.context)
         stop = IdealShape.in_scene(scene.task, scene.object_position).stop_rule()
         episode = Episode(SimulatedRobot(scene.hand_start, scene.object_position), scenario.reproduction_ticks, stop)
-        path = reproduce(learner.policy(selection.task), episode)
+        path = reproduce(learner.policy(selection.task, scene.episode), episode)
         episodes.append(score_episode(scene.episode, scene.task, scene.object_position, found_as[selection.task],
                                       selection.framing.name, path))
 

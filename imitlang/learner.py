@@ -19,6 +19,7 @@ from .demonstration import CONTEXT_CHANNELS, SPEECH_DIMS, Demonstration
 from .framing import FRAMINGS, Framing
 from .grouping import GroupingConfig, GroupingResult, GroupingState, group
 from .ilogmr import ILOGMR
+from .seeds import episode_rng
 from .selection import TaskRegions, fit_task_regions, log_relevance, speech_concentration, speech_switch_fraction
 from .sharing import RegionPrior, fit_shared_regions, speech_background_regions
 
@@ -179,11 +180,15 @@ class Learner:
     ----------
     config : LearnerConfig
     rng : numpy.random.Generator
-        Initial memberships and EM starts.
+        Initial memberships (and EM starts of a policy asked for without an episode).
+    seed : int, optional
+        With it, the EM starts of an episode's policy come from
+        :func:`imitlang.seeds.episode_rng` (seed, "reproduction", episode).
     """
 
     config: LearnerConfig
     rng: np.random.Generator
+    seed: int | None = None
     demonstrations: list[Demonstration] = field(default_factory=list)
     grouping: GroupingResult | None = None
     tasks: list[LearnedTask] = field(default_factory=list)
@@ -266,15 +271,16 @@ class Learner:
         t = int(np.argmax(scores))
         return Selection(t, self.tasks[t].framing, scores)
 
-    def policy(self, task: int) -> ILOGMR:
-        """ILO-GMR over the data of ``task`` in its framing (II-E)."""
+    def policy(self, task: int, episode: int | None = None) -> ILOGMR:
+        """ILO-GMR over the data of ``task`` in its framing (II-E), for ``episode``."""
         self._check_learned()
         learned = self.tasks[task]
+        rng = self.rng if self.seed is None or episode is None else episode_rng(self.seed, "reproduction", episode)
         return ILOGMR(
             [self.demonstrations[i] for i in learned.members],
             learned.framing,
             self.config.grouping.velocity_weight,
-            self.rng,
+            rng,
             n_neighbours=self.config.n_neighbours,
             n_components=self.config.n_components,
         )

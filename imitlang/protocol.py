@@ -27,11 +27,17 @@ __all__ = [
     "Message", "ProcessInfo", "Ack", "ExperimentSetup", "SoundMessage", "Utterance", "DemonstrationMessage",
     "LearnRequest", "LearnedTaskMessage", "LearnResult", "SceneMessage", "SelectionMessage",
     "StopRule", "EpisodeSetup", "RobotState", "RobotCommand", "EpisodeOutcome", "EpisodeScore",
-    "ErrorMessage", "StatusMessage", "Control",
+    "ErrorMessage", "StatusMessage", "Control", "LearnerHoldings",
 ]
 
 PROTOCOL_VERSION = 1
 ROLES = ("demonstrator", "learner", "robot")
+
+#: Limits of what a role accepts (``docs/protocol.md``); larger is refused with the reason.
+MAX_PAYLOAD_BYTES = 16 * 1024 * 1024
+MAX_SOUND_SECONDS = 10.0
+MAX_SAMPLE_RATE = 96_000
+MAX_DEMONSTRATION_SAMPLES = 20_000
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec2 = tuple[Finite, Finite]
@@ -65,16 +71,31 @@ class Ack(Message):
 
 
 class ExperimentSetup(Message):
-    """Demonstrator -> learner, first: which learner to be (resets it)."""
+    """Demonstrator -> learner, first: which learner to be, and everything it is to be sent.
+
+    The learner accepts only the sounds and demonstrations announced here,
+    and scenes ``0 .. n_episodes - 1``.
+    """
 
     seed: int
     variant: str
     n_demonstrations: int = Field(ge=1)
+    sound_ids: list[str] = Field(default_factory=list, description="the environment sounds that will be sent")
+    demonstration_ids: list[str] = Field(default_factory=list, description="the demonstrations that will be sent")
+    n_episodes: int = Field(default=0, ge=0, description="the reproduction scenes that will be sent")
     hearing: dict = Field(default_factory=dict, description="the Hearing's description()")
     encoder: dict | None = Field(
         default=None,
         description="SpeechEncoder settings: the learner learns the speech prototypes from the environment "
                     "sounds and hears every utterance itself; null when vectors are sent (the oracle ablation)")
+
+
+def _short_enough(sample_rate: int, samples: list) -> None:
+    if sample_rate > MAX_SAMPLE_RATE:
+        raise ValueError(f"sample_rate {sample_rate} is above the limit of {MAX_SAMPLE_RATE} Hz")
+    if len(samples) > MAX_SOUND_SECONDS * sample_rate:
+        raise ValueError(f"a sound of {len(samples) / sample_rate:.1f} s is longer than the limit of "
+                         f"{MAX_SOUND_SECONDS:g} s")
 
 
 class SoundMessage(Message):
@@ -85,12 +106,22 @@ class SoundMessage(Message):
     sample_rate: int = Field(gt=0)
     samples: list[Finite] = Field(description="mono waveform, shape (n_samples,)")
 
+    @model_validator(mode="after")
+    def _limits(self):
+        _short_enough(self.sample_rate, self.samples)
+        return self
+
 
 class Utterance(Message):
     """What was said, as a waveform (paper II-A: the learner hears sounds, not labels)."""
 
     sample_rate: int = Field(gt=0)
     samples: list[Finite] = Field(description="mono waveform, shape (n_samples,)")
+
+    @model_validator(mode="after")
+    def _limits(self):
+        _short_enough(self.sample_rate, self.samples)
+        return self
 
     @classmethod
     def from_sound(cls, sound) -> "Utterance":
@@ -116,7 +147,8 @@ class DemonstrationMessage(_Heard):
 
     id: str
     index: int = Field(ge=0)
-    hand: list[Vec2] = Field(min_length=3, description="absolute hand positions, shape (n_samples, 2)")
+    hand: list[Vec2] = Field(min_length=3, max_length=MAX_DEMONSTRATION_SAMPLES,
+                             description="absolute hand positions, shape (n_samples, 2)")
     object_position: Vec2
 
     @classmethod
@@ -136,6 +168,19 @@ class LearnRequest(Message):
     """Demonstrator -> learner: every demonstration is sent; group them."""
 
     demonstration_ids: list[str] = Field(min_length=1)
+
+
+class LearnerHoldings(Message):
+    """Learner -> demonstrator (``learner/holds``): what it holds, so that only the rest is resent.
+
+    Put once when the learner starts (after reloading its data folder) and
+    the answer to a query on the same key.
+    """
+
+    setup: bool
+    sound_ids: list[str]
+    demonstration_ids: list[str]
+    learned: bool
 
 
 class LearnedTaskMessage(Message):
@@ -167,6 +212,7 @@ class SceneMessage(_Heard):
     """
 
     episode: int = Field(ge=0)
+    attempt: int = Field(default=0, ge=0, description="0, then 1, 2, ... for each redo of the episode after a fault")
     hand_start: Vec2
     object_position: Vec2
 
@@ -195,6 +241,7 @@ class EpisodeSetup(Message):
     """Demonstrator -> robot: place hand and object, then run the episode."""
 
     episode: int = Field(ge=0)
+    attempt: int = Field(default=0, ge=0, description="0, then 1, 2, ... for each redo of the episode after a fault")
     hand_start: Vec2
     object_position: Vec2
     n_ticks: int = Field(ge=1)
@@ -206,6 +253,7 @@ class RobotState(Message):
     """Robot -> learner, every tick: the state before the next command."""
 
     episode: int
+    attempt: int = Field(default=0, ge=0, description="0, then 1, 2, ... for each redo of the episode")
     tick: int = Field(ge=0)
     step: int = Field(ge=0, description="ticks since the run began, over all episodes")
     hand: Vec2
@@ -217,6 +265,7 @@ class RobotCommand(Message):
     """Learner -> robot, answering :class:`RobotState` of the same tick."""
 
     episode: int
+    attempt: int = Field(default=0, ge=0, description="0, then 1, 2, ... for each redo of the episode")
     tick: int = Field(ge=0)
     displacement: Vec2
     direction: Vec2
@@ -227,9 +276,10 @@ class EpisodeOutcome(Message):
     """Robot: an episode ended."""
 
     episode: int
+    attempt: int = Field(default=0, ge=0, description="0, then 1, 2, ... for each redo of the episode")
     ticks: int
     path: list[Vec2] = Field(description="hand positions, shape (ticks + 1, 2)")
-    ended_by: Literal["laps", "ticks", "error"]
+    ended_by: Literal["laps", "ticks", "error", "aborted"]
     detail: str = ""
 
 
@@ -245,6 +295,7 @@ class EpisodeScore(Message):
     reproduction_error: float | None
     laps: float
     success: bool
+    attempts: int = Field(default=1, ge=1, description="2 or more: redone after a fault interrupted it")
 
 
 class ErrorMessage(Message):
@@ -268,6 +319,8 @@ class StatusMessage(Message):
     tasks: list[LearnedTaskMessage] = Field(default_factory=list)
     episode: int | None = None
     errors: int = 0
+    refusals: dict[str, int] = Field(default_factory=dict, description="inputs refused, by reason")
+    learned: bool = False
 
 
 class Control(Message):
@@ -314,6 +367,8 @@ class Keys:
     @property
     def learner_learn(self) -> str: return self._k("learner", "learn")
     @property
+    def learner_holds(self) -> str: return self._k("learner", "holds")
+    @property
     def control(self) -> str: return self._k("control")
 
     def last(self, key: str) -> str:
@@ -351,7 +406,7 @@ def decode(model: type[M], payload: bytes | str | None) -> M:
 MODELS: tuple[type[Message], ...] = (
     ProcessInfo, Ack, ExperimentSetup, SoundMessage, DemonstrationMessage, LearnRequest, LearnedTaskMessage,
     LearnResult, SceneMessage, SelectionMessage, StopRule, EpisodeSetup, RobotState, RobotCommand,
-    EpisodeOutcome, EpisodeScore, ErrorMessage, StatusMessage, Control,
+    EpisodeOutcome, EpisodeScore, ErrorMessage, StatusMessage, Control, LearnerHoldings,
 )
 
 

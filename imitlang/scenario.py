@@ -209,7 +209,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         path = Path(name_or_path)
         if not path.is_file():
             raise ScenarioError(
-                f"no scenario named {source!r}: not a file, and the built-in scenarios are {builtin_scenarios()}"
+                f"--scenario {source!r}: not a file, and the built-in scenarios are {builtin_scenarios()}"
             )
         text = path.read_text()
     try:

@@ -14,7 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SeedStreams"]
+__all__ = ["SeedStreams", "episode_rng", "PURPOSES"]
+
+#: What a stream of :func:`episode_rng` is for, as the integer mixed into its seed.
+PURPOSES = {"reproduction": 1}
 
 
 @dataclass(frozen=True)
@@ -45,3 +48,13 @@ class SeedStreams:
     def from_seed(cls, seed: int) -> "SeedStreams":
         """The five streams of ``seed``, always the same for the same seed."""
         return cls(*(np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(5)))
+
+
+def episode_rng(seed: int, purpose: str, episode: int) -> np.random.Generator:
+    """A stream of its own for one purpose in one episode of a seed.
+
+    Drawn from (seed, purpose, episode) rather than taken from a running
+    stream, so that an episode redone after a fault, or a learner restarted
+    between episodes, draws the same numbers as an undisturbed run.
+    """
+    return np.random.default_rng(np.random.SeedSequence([int(seed), PURPOSES[purpose], int(episode)]))

@@ -7,6 +7,14 @@ runs on a Zenoh thread and replies to queries are sent from the main thread.
 Messages are validated with :func:`imitlang.protocol.decode`; a payload that
 is not valid is reported on ``error/<role>`` (and, for a query, in the error
 reply) and the service goes on.
+
+Faults are expected, not fatal: a client waits for its router and
+reconnects after a restart by itself (``connect`` retries every 0.1-0.5 s);
+a request whose query finds nobody to answer is a miss, retried with backoff
+until its deadline (:meth:`Service.request`); a role that disappears from the
+liveliness tokens is given a grace period before it counts as gone
+(:class:`Peers`). With ``--auth DIR`` a session logs in with the role's
+credentials (:mod:`imitlang.services.security`).
 """
 
 from __future__ import annotations
@@ -21,10 +29,13 @@ from typing import Any, Callable
 
 import zenoh
 
-from imitlang.protocol import (Ack, Control, ErrorMessage, Keys, Message, ProcessInfo, ProtocolError, StatusMessage,
-                               decode, encode)
+from imitlang.protocol import (MAX_PAYLOAD_BYTES, Ack, Control, ErrorMessage, Keys, Message, ProcessInfo,
+                               ProtocolError, StatusMessage, decode, encode)
 
-__all__ = ["client_config", "router_config", "Service", "Item", "log", "RELIABLE", "ALL_REPLIES"]
+__all__ = ["client_config", "router_config", "Service", "Item", "Peers", "log", "RELIABLE", "ALL_REPLIES"]
+
+#: Seconds a role may be missing from the liveliness tokens before it counts as gone.
+GRACE = 30.0
 
 RELIABLE = dict(congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
 #: Ask every matching queryable, keep every reply (``status/*`` gets one per role).
@@ -42,21 +53,76 @@ def _common(config: zenoh.Config) -> zenoh.Config:
     return config
 
 
-def router_config(listen: str) -> zenoh.Config:
-    """A router listening on ``listen`` (e.g. ``tcp/127.0.0.1:7447``)."""
-    config = zenoh.Config()
-    config.insert_json5("mode", '"router"')
+def router_config(listen: str, auth_dir: str | None = None) -> zenoh.Config:
+    """A router listening on ``listen`` (e.g. ``tcp/127.0.0.1:7447``), with ``auth_dir``'s
+    authentication and access control when given."""
+    if auth_dir is None:
+        config = zenoh.Config()
+        config.insert_json5("mode", '"router"')
+    else:
+        from .security import router_auth
+
+        config = zenoh.Config.from_json5(json.dumps(router_auth(auth_dir)))
     config.insert_json5("listen/endpoints", json.dumps([listen]))
     return _common(config)
 
 
-def client_config(connect: str, timeout_ms: int = 30000) -> zenoh.Config:
-    """A client of the router at ``connect``; waits up to ``timeout_ms`` for it."""
+def client_config(connect: str, timeout_ms: int = 30000, auth_dir: str | None = None,
+                  role: str | None = None) -> zenoh.Config:
+    """A client of the router at ``connect``; waits up to ``timeout_ms`` for it (-1: for ever) and
+    logs in as ``role`` with ``auth_dir``'s credentials when given."""
     config = zenoh.Config()
     config.insert_json5("mode", '"client"')
     config.insert_json5("connect/endpoints", json.dumps([connect]))
     config.insert_json5("connect/timeout_ms", str(timeout_ms))
+    config.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 1.5}")
+    if auth_dir is not None:
+        from .security import client_auth
+
+        for key, value in client_auth(auth_dir, role).items():
+            config.insert_json5(key, json.dumps(value))
     return _common(config)
+
+
+class Peers:
+    """Which roles are up, and how long a missing one has been missing.
+
+    A liveliness DELETE comes when a role exits, but also for every role at
+    once when the router restarts, and after the lease when a role hangs;
+    so a role counts as gone only once it has been missing for ``grace``
+    seconds.
+    """
+
+    def __init__(self, grace: float = GRACE) -> None:
+        self.grace = grace
+        self.up: set[str] = set()
+        self.missing_since: dict[str, float] = {}
+        self.returns: dict[str, int] = {}
+
+    def update(self, item: "Item", keys: Keys) -> None:
+        role = keys.last(item.key)
+        if item.kind == "alive":
+            if role in self.missing_since:
+                self.returns[role] = self.returns.get(role, 0) + 1
+            self.up.add(role)
+            self.missing_since.pop(role, None)
+        elif item.kind == "gone":
+            self.up.discard(role)
+            self.missing_since.setdefault(role, time.monotonic())
+
+    def gone(self, role: str) -> bool:
+        """Missing for longer than the grace period."""
+        since = self.missing_since.get(role)
+        return since is not None and time.monotonic() - since > self.grace
+
+    def all_gone(self, roles: tuple[str, ...]) -> bool:
+        """At least one of ``roles`` was seen, none is up, and each seen one is gone."""
+        seen = [r for r in roles if r in self.up or r in self.missing_since]
+        return bool(seen) and all(self.gone(r) for r in seen)
+
+    def lives(self) -> dict[str, int]:
+        """How many times each role came back: a change means something was interrupted."""
+        return dict(self.returns)
 
 
 @dataclass
@@ -80,7 +146,8 @@ class Service:
         Router endpoint.
     """
 
-    def __init__(self, role: str, run_id: str, connect: str, connect_timeout_ms: int = 30000) -> None:
+    def __init__(self, role: str, run_id: str, connect: str, connect_timeout_ms: int = 30000,
+                 auth_dir: str | None = None) -> None:
         self.role = role
         self.keys = Keys(run_id)
         self.info = ProcessInfo(role=role, pid=os.getpid(), host=socket.gethostname())
@@ -90,7 +157,8 @@ class Service:
         self._queue: queue.Queue[Item] = queue.Queue()
         self._declared: list[Any] = []
         self._publishers: dict[str, zenoh.Publisher] = {}
-        self.session = zenoh.open(client_config(connect, connect_timeout_ms))
+        self.refusals: dict[str, int] = {}
+        self.session = zenoh.open(client_config(connect, connect_timeout_ms, auth_dir, role))
         self._token = self.session.liveliness().declare_token(self.keys.alive(role))
         self.queryable(self.keys.status(role), direct=self._reply_status)
 
@@ -138,6 +206,9 @@ class Service:
         item = self.next(timeout)
         if item is None:
             return
+        if item.payload is not None and len(item.payload) > MAX_PAYLOAD_BYTES:
+            self.reject(item, f"{len(item.payload)} bytes, above the limit of {MAX_PAYLOAD_BYTES}", "size")
+            return
         try:
             handler(item)
         except Exception as exc:  # noqa: BLE001 - report and keep serving
@@ -151,9 +222,10 @@ class Service:
             self.reject(item, str(exc))
             return None
 
-    def reject(self, item: Item, problem: str) -> None:
-        """Report rejected input on ``error/<role>`` (and to the querier)."""
+    def reject(self, item: Item, problem: str, reason: str = "invalid") -> None:
+        """Report rejected input on ``error/<role>`` (and to the querier), counted by ``reason`` in status."""
         self.errors += 1
+        self.refusals[reason] = self.refusals.get(reason, 0) + 1
         log(self.role, f"rejected {item.key}: {problem}")
         message = ErrorMessage(role=self.role, key=item.key, problem=problem)
         self.put(self.keys.error(self.role), message)
@@ -161,17 +233,16 @@ class Service:
             self.reply(item, message, error=True)
 
     # -- sending --------------------------------------------------------
-    def lifecycle(self, item: Item) -> bool | None:
+    def lifecycle(self, item: Item, peers: "Peers") -> bool | None:
         """What every serving role does alike with liveliness news and ``control``.
 
-        Returns True when the role must stop (the demonstrator has gone, or a
-        valid stop arrived on ``control``), False for other liveliness news,
-        and None when the item is for the role's own handler.
+        Liveliness news goes to ``peers`` (a role that disappears is given a
+        grace period). Returns True when a valid stop arrived on ``control``,
+        False for liveliness news, and None when the item is for the role's
+        own handler.
         """
-        if item.kind == "gone" and self.keys.last(item.key) == "demonstrator":
-            log(self.role, "the demonstrator has gone; stopping")
-            return True
         if item.kind in ("alive", "gone"):
+            peers.update(item, self.keys)
             return False
         if item.key == self.keys.control:
             return self.parse(Control, item) is not None
@@ -201,26 +272,45 @@ class Service:
         self.reply(item, Ack(ok=ok, id=id, detail=detail))
 
     def request(self, key: str, message: Message | None, model: type[Message], timeout: float = 10.0,
-                attempts: int = 3) -> Message:
-        """Send a query and return its one validated reply.
+                deadline: float = 60.0, on_miss: Callable[[], None] | None = None) -> Message:
+        """Send a query until it is answered, and return its one validated reply.
+
+        A query that finds no queryable returns at once with no reply (the
+        replier is down, restarting, or cut off): that is a miss, tried again
+        after a pause that grows from 0.2 s to 2 s, until ``deadline``
+        seconds have gone. A query that times out after ``timeout`` s is a
+        miss too.
+
+        Parameters
+        ----------
+        on_miss : callable, optional
+            Called after every miss (to handle other input meanwhile).
 
         Raises
         ------
         TimeoutError
-            No reply after ``attempts`` tries.
+            Not answered within ``deadline`` seconds.
         ProtocolError
-            The replier rejected the message (its problem is in the text).
+            The replier refused the message (its problem is in the text).
         """
         payload = encode(message) if message is not None else None
-        for _ in range(attempts):
-            for reply in self.session.get(key, payload=payload, timeout=timeout,
+        give_up = time.monotonic() + deadline
+        pause, tries = 0.2, 0
+        while True:
+            tries += 1
+            left = max(give_up - time.monotonic(), 0.05)
+            for reply in self.session.get(key, payload=payload, timeout=min(timeout, left),
                                           encoding=zenoh.Encoding.APPLICATION_JSON,
                                           congestion_control=zenoh.CongestionControl.BLOCK):
                 if reply.ok is not None:
                     return decode(model, reply.ok.payload.to_bytes())
                 raise ProtocolError(f"{key} refused: {reply.err.payload.to_bytes().decode(errors='replace')}")
-            time.sleep(0.2)
-        raise TimeoutError(f"no reply on {key} after {attempts} tries of {timeout} s")
+            if time.monotonic() + pause > give_up:
+                raise TimeoutError(f"no reply on {key} within {deadline:g} s ({tries} tries)")
+            if on_miss is not None:
+                on_miss()
+            time.sleep(pause)
+            pause = min(pause * 1.5, 2.0)
 
     def alive_roles(self) -> set[str]:
         """Roles whose liveliness token is up now."""
@@ -232,8 +322,9 @@ class Service:
 
     def _reply_status(self, query: zenoh.Query) -> None:
         status = StatusMessage(**self.info.model_dump(), state=self.state, errors=self.errors,
-                               **self.status_extra())
-        query.reply(query.key_expr, encode(status), encoding=zenoh.Encoding.APPLICATION_JSON)
+                               refusals=dict(self.refusals), **self.status_extra())
+        # under its own key: the query's may be a wildcard (status/*), which the access control does not let it answer on
+        query.reply(self.keys.status(self.role), encode(status), encoding=zenoh.Encoding.APPLICATION_JSON)
 
     # -- closing --------------------------------------------------------
     def close(self) -> None:

@@ -1,17 +1,30 @@
 """``imitlang run``: a local router and the three roles as separate processes.
 
-Starts ``imitlang router`` on 127.0.0.1 and a free port, then the learner,
-the robot and the demonstrator (``imitlang <role> --connect
-tcp/127.0.0.1:PORT --run ID ...``, each ``python -m imitlang`` with this
-Python), all in one process group.
-When the demonstrator ends, the others get ``control`` stop; anything still
+Checks the experiment's setup first (scenario, speech folder, recordings,
+options: one line naming the option or file, exit status 2, before any
+process starts), writes fresh credentials for the run
+(:mod:`imitlang.services.security`) into ``DIR/<run-id>.data/auth``, then
+starts ``imitlang router`` on 127.0.0.1 and a free port with them, and the
+learner (with its data folder ``DIR/<run-id>.data/learner``), the robot and
+the demonstrator, each ``python -m imitlang <role> --auth ...`` with this
+Python, in one process group; each dies with the launcher, even one killed
+with SIGKILL (``PR_SET_PDEATHSIG``).
+
+It supervises them as systemd or compose ``restart: on-failure`` would: a
+router, learner or robot that exits while the demonstrator runs is started
+again with the same options (the learner takes up its data folder). When
+the demonstrator ends, the others get ``control`` stop; anything still
 running after the timeouts is killed with its group. The per-process
-recordings are merged with a default blueprint into ``DIR/<run-id>.rrd``
-(``rerun rrd merge``) and the demonstrator leaves ``DIR/<run-id>.json``.
+recordings (one per life of a process) are merged with a default blueprint
+into ``DIR/<run-id>.rrd`` (``rerun rrd merge``) and the demonstrator leaves
+``DIR/<run-id>.json``; ``DIR/<run-id>.data/learner`` keeps what the
+learner was taught and learned, and the run's credentials are deleted when
+it ends. Relative paths are the caller's.
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import shutil
@@ -27,6 +40,18 @@ from imitlang.recording import save_blueprint
 from imitlang.results import ORACLE_NOTE, print_episodes, print_results
 
 ROLES = ("learner", "robot", "demonstrator")
+#: Roles started again when they exit while the demonstrator runs.
+SUPERVISED = ("router", "learner", "robot")
+MAX_RESTARTS = 5
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGKILL when the launcher dies, however it dies."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # not Linux: the process group is the fallback
+        pass
 
 
 def free_port() -> int:
@@ -108,69 +133,152 @@ def _stop(procs: dict[str, subprocess.Popen], pgid: int | None, grace: float) ->
                 pass
 
 
+def resolve_paths(args) -> None:
+    """Make the caller's relative paths absolute (the roles may run elsewhere)."""
+    from imitlang.scenario import builtin_scenarios
+
+    args.out = str(Path(args.out).resolve())
+    if str(args.scenario) not in builtin_scenarios():
+        args.scenario = str(Path(args.scenario).resolve())
+    if getattr(args, "speech_dir", None):
+        args.speech_dir = str(Path(args.speech_dir).resolve())
+
+
+def check_setup(args) -> None:
+    """Everything the demonstrator would meet in its setup, found now (raises ``ValueError``,
+    ``ScenarioError`` or ``FileNotFoundError`` naming the option or file)."""
+    from imitlang.options import experiment_setup
+
+    if args.grace <= 0:
+        raise ValueError(f"--grace must be positive, not {args.grace:g}")
+    if args.timeout <= 0:
+        raise ValueError(f"--timeout must be positive, not {args.timeout:g}")
+    experiment_setup(args, args.seed)
+
+
+class Supervisor:
+    """The run's processes: started, watched, started again when one exits early."""
+
+    def __init__(self, env: dict, stdout, parts_dir: Path) -> None:
+        self.env = env
+        self.stdout = stdout
+        self.parts_dir = parts_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.argv: dict[str, list[str]] = {}
+        self.lives: dict[str, int] = {}
+        self.pgid: int | None = None
+
+    def record(self, name: str) -> Path:
+        life = self.lives.get(name, 1)
+        return self.parts_dir / (f"{name}.rrd" if life == 1 else f"{name}-{life}.rrd")
+
+    def spawn(self, name: str, argv: list[str], recorded: bool = True) -> None:
+        self.argv[name] = argv
+        self.lives[name] = self.lives.get(name, 0) + 1
+        full = [*argv, "--record", str(self.record(name))] if recorded else argv
+        self.procs[name] = subprocess.Popen([sys.executable, "-m", "imitlang", name, *full], env=self.env,
+                                            stdout=self.stdout, process_group=0 if self.pgid is None else self.pgid,
+                                            preexec_fn=_die_with_parent)
+        if self.pgid is None:
+            self.pgid = self.procs[name].pid
+
+    def restart_exited(self) -> None:
+        """Start again each supervised process that has failed (``restart: on-failure``)."""
+        for name in SUPERVISED:
+            proc = self.procs.get(name)
+            if proc is None or proc.poll() is None or proc.returncode == 0:
+                continue
+            if self.lives[name] > MAX_RESTARTS:
+                continue
+            print(f"[launcher] the {name} exited ({proc.returncode}); starting it again", file=sys.stderr, flush=True)
+            self.spawn(name, self.argv[name], recorded=name != "router")
+
+    def parts(self) -> list[Path]:
+        return sorted(self.parts_dir.glob("*.rrd"))
+
+    def kill_all(self) -> None:
+        if self.pgid is not None and any(p.poll() is None for p in self.procs.values()):
+            try:
+                os.killpg(self.pgid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
 def serve(args) -> int:
     """Run the distributed experiment; returns the exit code.
 
-    ``args`` has ``scenario, variant, speech, seed, out, run_id, timeout``
-    (and optionally ``speech_dir, trigger_words, prototype_speakers``,
+    ``args`` has ``scenario, variant, speech, seed, out, run_id, timeout,
+    grace`` (and optionally ``speech_dir, trigger_words, prototype_speakers``,
     ``keep_parts``, ``quiet``).
     """
+    from .security import write_credentials
+
     os.environ["RERUN_ANALYTICS"] = "off"
+    resolve_paths(args)
+    check_setup(args)
     run_id = args.run_id or default_run_id(args.seed)
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     parts_dir = out_dir / f"{run_id}.parts"
-    parts_dir.mkdir(exist_ok=True)
+    shutil.rmtree(parts_dir, ignore_errors=True)
+    parts_dir.mkdir()
+    data_dir = out_dir / f"{run_id}.data"
+    shutil.rmtree(data_dir, ignore_errors=True)
+    auth = data_dir / "auth"
+    write_credentials(auth)
     rrd, results = out_dir / f"{run_id}.rrd", out_dir / f"{run_id}.json"
     results.unlink(missing_ok=True)
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     env = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONUNBUFFERED": "1"}
     stdout = subprocess.DEVNULL if getattr(args, "quiet", False) else None
-    procs: dict[str, subprocess.Popen] = {}
-    pgid = None
+    runner = Supervisor(env, stdout, parts_dir)
     started = time.monotonic()
-    timeout = float(getattr(args, "timeout", 600.0))
+    timeout = float(args.timeout)
 
     def on_term(*_):  # so that the finally below kills the group
         raise KeyboardInterrupt("terminated")
 
     previous = signal.signal(signal.SIGTERM, on_term)
     try:
-        def spawn(name: str, argv: list[str]) -> None:
-            nonlocal pgid
-            procs[name] = subprocess.Popen([sys.executable, "-m", "imitlang", name, *argv], env=env,
-                                           stdout=stdout, process_group=0 if pgid is None else pgid)
-            if pgid is None:
-                pgid = procs[name].pid
-
-        spawn("router", ["--listen", endpoint, "--lifetime", str(timeout + 60)])
+        runner.spawn("router", ["--listen", endpoint, "--auth", str(auth), "--lifetime", str(timeout + 60)],
+                     recorded=False)
         wait_for_port(port, 15.0)
         print(f"[launcher] run {run_id}: router on {endpoint}", flush=True)
-        common = ["--connect", endpoint, "--run", run_id, "--lifetime", str(timeout + 30)]
-        spawn("learner", [*common, "--record", str(parts_dir / "learner.rrd")])
-        spawn("robot", [*common, "--record", str(parts_dir / "robot.rrd")])
-        spawn("demonstrator", [*common, "--record", str(parts_dir / "demonstrator.rrd"), "--json", str(results),
-                               *_experiment_argv(args)])
-        try:
-            code = procs["demonstrator"].wait(timeout)
-        except subprocess.TimeoutExpired:
-            print(f"[launcher] the run took more than {timeout} s; stopping it", file=sys.stderr, flush=True)
-            code = 124
-        workers = {k: v for k, v in procs.items() if k != "router"}
+        common = ["--connect", endpoint, "--run", run_id, "--lifetime", str(timeout + 30), "--auth", str(auth),
+                  "--grace", str(args.grace)]
+        runner.spawn("learner", [*common, "--data-dir", str(data_dir / "learner")])
+        runner.spawn("robot", common)
+        runner.spawn("demonstrator", [*common, "--json", str(results), *_experiment_argv(args)])
+        demonstrator = runner.procs["demonstrator"]
+        code = None
+        while code is None:
+            try:
+                code = demonstrator.wait(0.5)
+            except subprocess.TimeoutExpired:
+                if time.monotonic() - started > timeout:
+                    print(f"[launcher] the run took more than {timeout} s; stopping it", file=sys.stderr, flush=True)
+                    code = 124
+                    break
+                runner.restart_exited()
+        workers = {k: v for k, v in runner.procs.items() if k != "router"}
         _stop(workers, None, 20.0)
-        procs["router"].send_signal(signal.SIGTERM)
-        _stop(procs, pgid, 10.0)
-        codes = {k: p.returncode for k, p in procs.items()}
+        runner.procs["router"].send_signal(signal.SIGTERM)
+        _stop(runner.procs, runner.pgid, 10.0)
+        codes = {k: p.returncode for k, p in runner.procs.items()}
         if code != 0 or any(c not in (0, None) for c in codes.values()):
-            print(f"[launcher] failed: exit codes {codes}", file=sys.stderr, flush=True)
+            print(f"[launcher] failed: exit codes {codes}"
+                  + (f"; the results say why: {results}" if results.exists() else ""), file=sys.stderr, flush=True)
             return code or 1
         save_blueprint(parts_dir / "blueprint.rrd", run_id, framings_for(args))
-        merge([parts_dir / f"{r}.rrd" for r in ROLES] + [parts_dir / "blueprint.rrd"], rrd)
+        merge(runner.parts(), rrd)
         if not getattr(args, "keep_parts", False):
             shutil.rmtree(parts_dir, ignore_errors=True)
         record = json.loads(results.read_text())
         print_run(record)
+        restarted = {k: n - 1 for k, n in runner.lives.items() if n > 1}
+        if restarted:
+            print("restarted: " + ", ".join(f"{k} {n} times" for k, n in restarted.items()), flush=True)
         print(f"\nwrote {rrd} and {results} in {time.monotonic() - started:.1f} s; "
               f"view it with: rerun {rrd}", flush=True)
         return 0
@@ -179,11 +287,8 @@ def serve(args) -> int:
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
-        if pgid is not None and any(p.poll() is None for p in procs.values()):
-            try:
-                os.killpg(pgid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        runner.kill_all()
+        shutil.rmtree(auth, ignore_errors=True)  # the run's passwords are of no use after it
 
 
 def framings_for(args) -> tuple[str, ...]:

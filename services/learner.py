@@ -12,6 +12,14 @@ settings it learns the speech prototypes from the environment sounds it was
 sent (``sound/*``), with the seed's own prototype stream, and encodes every
 utterance of a demonstration or a scene into its speech vector. Only the
 oracle ablation sends vectors instead.
+
+It accepts only what the setup announced (the ids of the sounds and
+demonstrations, the number of scenes); a second message under an id it
+holds is accepted if identical (a resend) and refused otherwise; every
+refusal is an ``error/learner`` message and counted in its status. With
+``--data-dir`` it stores each accepted message before acknowledging it and,
+restarted on the same folder, takes up where it was
+(:class:`imitlang.services.store.TeachingStore`).
 """
 
 from __future__ import annotations
@@ -22,12 +30,13 @@ import numpy as np
 
 from imitlang.demonstration import Demonstration, context_vector
 from imitlang.learner import Learner, learner_config
-from imitlang.protocol import (DemonstrationMessage, ExperimentSetup, LearnedTaskMessage, LearnRequest,
+from imitlang.protocol import (DemonstrationMessage, ExperimentSetup, LearnedTaskMessage, LearnerHoldings, LearnRequest,
                                LearnResult, RobotCommand, RobotState, SceneMessage, SelectionMessage, SoundMessage)
 from imitlang.recording import Recorder
 from imitlang.seeds import SeedStreams
 
-from .bus import Item, Service, log
+from .bus import Item, Peers, Service, log
+from .store import TeachingStore
 
 ROLE = "learner"
 
@@ -35,27 +44,32 @@ ROLE = "learner"
 class LearnerService:
     """State of the learner role between messages."""
 
-    def __init__(self, bus: Service, recorder: Recorder) -> None:
+    def __init__(self, bus: Service, recorder: Recorder, store: TeachingStore) -> None:
         self.bus = bus
         self.recorder = recorder
+        self.store = store
+        self.peers = Peers()
         self.learner: Learner | None = None
         self.setup: ExperimentSetup | None = None
         self.demos: dict[str, tuple[DemonstrationMessage, np.ndarray]] = {}
         self.sounds: dict[str, SoundMessage] = {}
         self.encoder = None
         self.tasks: list[LearnedTaskMessage] = []
+        self.learned: LearnResult | None = None
         self.episode: int | None = None
+        self.attempt = 0
+        self.selection: SelectionMessage | None = None
         self.policy = None
-        self.object_position = None
         self.commands: dict[int, RobotCommand] = {}
         self.stopped = False
         bus.status_extra = lambda: dict(sounds=len(self.sounds), demonstrations=len(self.demos),
-                                        tasks_found=len(self.tasks) if self.learner and self.learner.tasks else None,
-                                        tasks=self.tasks, episode=self.episode)
+                                        tasks_found=len(self.tasks) if self.learned is not None else None,
+                                        tasks=self.tasks, episode=self.episode, learned=self.learned is not None)
 
+    # -- the queue --------------------------------------------------------
     def handle(self, item: Item) -> None:
         keys = self.bus.keys
-        stop = self.bus.lifecycle(item)
+        stop = self.bus.lifecycle(item, self.peers)
         if stop is not None:
             self.stopped = self.stopped or stop
         elif item.key == keys.learner_setup:
@@ -63,37 +77,80 @@ class LearnerService:
         elif item.key.startswith(keys.demo("")):
             self.on_demo(item)
         elif item.key.startswith(keys.sound("")):
-            message = self.bus.parse(SoundMessage, item)
-            if message is not None:
-                self.sounds[message.id] = message
-                self.bus.ack(item, message.id)
+            self.on_sound(item)
         elif item.key == keys.learner_learn:
             self.on_learn(item)
         elif item.key.startswith(keys.scene("")):
             self.on_scene(item)
+        elif item.key == keys.learner_holds and item.query is not None:
+            self.bus.reply(item, self.holdings())
         elif item.key == keys.robot_state:
             self.on_state(item)
         elif item.query is not None:
-            self.bus.reject(item, f"no handler for {item.key}")
+            self.bus.reject(item, f"no handler for {item.key}", "unknown key")
 
-    def on_setup(self, item: Item) -> None:
+    def holdings(self) -> LearnerHoldings:
+        return LearnerHoldings(setup=self.setup is not None, sound_ids=sorted(self.sounds),
+                               demonstration_ids=sorted(self.demos), learned=self.learned is not None)
+
+    # -- teaching ---------------------------------------------------------
+    def on_setup(self, item: Item, stored: bool = False) -> None:
         setup = self.bus.parse(ExperimentSetup, item)
         if setup is None:
+            return
+        if self.setup is not None:
+            if setup == self.setup:  # a resend: nothing changes
+                self.bus.ack(item, "setup", detail="held already")
+            else:
+                self.bus.reject(item, "a different setup arrived for a run already set up", "conflict")
             return
         try:
             config = learner_config(setup.variant)
         except ValueError as exc:
             self.bus.reject(item, str(exc))
             return
+        if not stored:
+            self.store.save_setup(item.payload)
         self.setup = setup
-        self.learner = Learner(config, SeedStreams.from_seed(setup.seed).learner)
-        self.demos.clear()
-        self.sounds.clear()
-        self.encoder = None
-        self.tasks = []
+        self.learner = Learner(config, SeedStreams.from_seed(setup.seed).learner, setup.seed)
         self.bus.state = "receiving demonstrations"
         log(ROLE, f"set up: seed {setup.seed}, variant {setup.variant}, {setup.n_demonstrations} demonstrations")
-        self.bus.ack(item, "setup")
+        if item.query is not None:
+            self.bus.ack(item, "setup")
+
+    def _admit(self, item: Item, message_id: str, announced: list[str], held: dict, message, kind: str) -> bool:
+        """Whether a sound or demonstration may be taken: set up, announced, and new or identical."""
+        if self.setup is None:
+            self.bus.reject(item, f"{kind} {message_id!r} before learner/setup", "order")
+            return False
+        if announced and message_id not in announced:
+            self.bus.reject(item, f"{kind} {message_id!r} was not announced in the setup", "not announced")
+            return False
+        if message_id in held:
+            previous = held[message_id][0] if isinstance(held[message_id], tuple) else held[message_id]
+            if previous == message:
+                self.bus.ack(item, message_id, detail="held already")
+            else:
+                self.bus.reject(item, f"a different {kind} under the id {message_id!r}, which is held", "conflict")
+            return False
+        if self.learned is not None:
+            self.bus.reject(item, f"{kind} {message_id!r} after the learner has grouped", "order")
+            return False
+        return True
+
+    def on_sound(self, item: Item, stored: bool = False) -> None:
+        message = self.bus.parse(SoundMessage, item)
+        if message is None or not self._admit(item, message.id, self.setup.sound_ids if self.setup else [],
+                                               self.sounds, message, "sound"):
+            return
+        if self.encoder is not None:
+            self.bus.reject(item, f"sound {message.id!r} after the speech prototypes were learned", "order")
+            return
+        if not stored:
+            self.store.save_sound(message.id, item.payload)
+        self.sounds[message.id] = message
+        if item.query is not None:
+            self.bus.ack(item, message.id)
 
     def speech_encoder(self):
         """The speech prototypes, learned on first use from the environment sounds received."""
@@ -103,6 +160,9 @@ class LearnerService:
 
             if self.setup is None or self.setup.encoder is None:
                 raise ValueError("an utterance arrived, but the setup carries no speech-encoder settings")
+            missing = [i for i in self.setup.sound_ids if i not in self.sounds]
+            if missing:
+                raise ValueError(f"an utterance arrived before the environment sounds {missing[:3]}...")
             sounds = [Sound(np.asarray(m.samples, np.float32), m.sample_rate)
                       for m in sorted(self.sounds.values(), key=lambda m: m.index)]
             if len(sounds) < 2:
@@ -124,9 +184,10 @@ class LearnerService:
         sound = Sound(np.asarray(message.utterance.samples, np.float32), message.utterance.sample_rate)
         return self.speech_encoder().encode(sound)
 
-    def on_demo(self, item: Item) -> None:
+    def on_demo(self, item: Item, stored: bool = False) -> None:
         message = self.bus.parse(DemonstrationMessage, item)
-        if message is None:
+        if message is None or not self._admit(item, message.id, self.setup.demonstration_ids if self.setup else [],
+                                               self.demos, message, "demonstration"):
             return
         try:
             speech = self.heard(message)
@@ -134,7 +195,11 @@ class LearnerService:
         except ValueError as exc:
             self.bus.reject(item, str(exc))
             return
+        if not stored:
+            self.store.save_demo(message.id, item.payload)
         self.demos[message.id] = (message, speech)
+        if not stored:
+            log(ROLE, f"holds demonstration {message.id} ({len(self.demos)} of {self.setup.n_demonstrations})")
         if item.query is not None:
             self.bus.ack(item, message.id)
 
@@ -143,12 +208,27 @@ class LearnerService:
         if request is None:
             return
         if self.learner is None:
-            self.bus.reject(item, "learn before learner/setup")
+            self.bus.reject(item, "learn before learner/setup", "order")
+            return
+        if self.learned is not None:  # asked again (a resend, or after a restart): the same answer
+            if item.query is not None:
+                self.bus.reply(item, self.learned)
             return
         missing = [i for i in request.demonstration_ids if i not in self.demos]
         if missing:
-            self.bus.reject(item, f"demonstrations not received: {missing}")
+            self.bus.reject(item, f"demonstrations not received: {missing}", "order")
             return
+        announced = set(self.setup.demonstration_ids)
+        if announced and set(request.demonstration_ids) != announced:
+            self.bus.reject(item, "the learn request does not name the announced demonstrations", "not announced")
+            return
+        self.learned = self._learn(request)
+        self.store.save_learned({"demonstration_ids": request.demonstration_ids,
+                                 "n_tasks": self.learned.n_tasks, "labels": self.learned.labels})
+        if item.query is not None:
+            self.bus.reply(item, self.learned)
+
+    def _learn(self, request: LearnRequest) -> LearnResult:
         received = sorted((self.demos[i] for i in request.demonstration_ids), key=lambda pair: pair[0].index)
         demos = [Demonstration(*m.arrays(), speech, id=m.id) for m, speech in received]
         self.learner.demonstrations.clear()
@@ -182,16 +262,36 @@ class LearnerService:
         self.recorder.grouping_result("\n".join(lines), states[-1] if states else 0)
         self.bus.state = "ready"
         log(ROLE, f"found {result.n_tasks} tasks after {len(states)} grouping states")
-        self.bus.reply(item, LearnResult(n_tasks=result.n_tasks, labels=[int(v) for v in result.labels],
-                                         certain_fraction=float(result.certain_fraction()), tasks=self.tasks,
-                                         steps=len(states)))
+        return LearnResult(n_tasks=result.n_tasks, labels=[int(v) for v in result.labels],
+                           certain_fraction=float(result.certain_fraction()), tasks=self.tasks, steps=len(states))
 
+    def restore(self) -> None:
+        """Take up what the data folder holds: the setup, the sounds, the demonstrations, the grouping."""
+        held = self.store.load()
+        if held["setup"] is None:
+            return
+        self.on_setup(Item("stored", self.bus.keys.learner_setup, held["setup"]), stored=True)
+        for sid, payload in held["sounds"].items():
+            self.on_sound(Item("stored", self.bus.keys.sound(sid), payload), stored=True)
+        for did, payload in held["demos"].items():
+            self.on_demo(Item("stored", self.bus.keys.demo(did), payload), stored=True)
+        log(ROLE, f"restored from {self.store.folder}: {len(self.sounds)} sounds, {len(self.demos)} demonstrations")
+        if held["learned"] is not None:
+            self.learned = self._learn(LearnRequest(demonstration_ids=held["learned"]["demonstration_ids"]))
+            if self.learned.labels != held["learned"]["labels"]:
+                raise RuntimeError("learning again from the stored demonstrations gave other tasks")
+
+    # -- reproduction ---------------------------------------------------------
     def on_scene(self, item: Item) -> None:
         scene = self.bus.parse(SceneMessage, item)
         if scene is None:
             return
         if self.learner is None or self.learner.regions is None:
-            self.bus.reject(item, "scene before the learner has grouped its demonstrations")
+            self.bus.reject(item, "scene before the learner has grouped its demonstrations", "order")
+            return
+        if self.setup.n_episodes and scene.episode >= self.setup.n_episodes:
+            self.bus.reject(item, f"scene {scene.episode}: the setup announced {self.setup.n_episodes}",
+                            "not announced")
             return
         try:
             speech = self.heard(scene)
@@ -201,30 +301,34 @@ class LearnerService:
         if len(speech) != self.learner.n_speech:
             self.bus.reject(item, f"speech vector of length {len(speech)}, expected {self.learner.n_speech}")
             return
+        if (scene.episode, scene.attempt) == (self.episode, self.attempt) and self.selection is not None:
+            self.bus.reply(item, self.selection)  # a resend: the same answer, the policy goes on
+            return
         context = context_vector(np.array(scene.hand_start), np.array(scene.object_position), speech)
         selection = self.learner.select(context)
-        self.policy = self.learner.policy(selection.task)
-        self.episode = scene.episode
-        self.object_position = np.array(scene.object_position)
+        # a fresh policy with the episode's own EM starts: a redone episode reproduces the same path
+        self.policy = self.learner.policy(selection.task, scene.episode)
+        self.episode, self.attempt = scene.episode, scene.attempt
         self.commands = {}
         self.bus.state = f"reproducing episode {scene.episode}"
         self._selection_record = (selection.task, selection.framing.name, selection.log_scores)
-        self.bus.reply(item, SelectionMessage(episode=scene.episode, task=selection.task,
-                                              framing=selection.framing.name,
-                                              log_scores=[float(s) for s in selection.log_scores]))
+        self.selection = SelectionMessage(episode=scene.episode, task=selection.task, framing=selection.framing.name,
+                                          log_scores=[float(s) for s in selection.log_scores])
+        self.bus.reply(item, self.selection)
 
     def on_state(self, item: Item) -> None:
         state = self.bus.parse(RobotState, item)
         if state is None:
             return
-        if state.episode != self.episode or self.policy is None:
-            self.bus.reject(item, f"state of episode {state.episode}, but the learner is on episode {self.episode}")
+        if (state.episode, state.attempt) != (self.episode, self.attempt) or self.policy is None:
+            self.bus.reject(item, f"state of episode {state.episode} (attempt {state.attempt}), but the learner is "
+                                  f"on episode {self.episode} (attempt {self.attempt})", "order")
             return
         if state.tick in self.commands:  # the robot asks again: same answer, no new draw
             self.bus.put(self.bus.keys.robot_command, self.commands[state.tick])
             return
         if state.tick != len(self.commands):
-            self.bus.reject(item, f"tick {state.tick} out of order, expected {len(self.commands)}")
+            self.bus.reject(item, f"tick {state.tick} out of order, expected {len(self.commands)}", "order")
             return
         hand = np.array(state.hand)
         if state.tick == 0:
@@ -235,7 +339,7 @@ class LearnerService:
             self.recorder.selection(state.episode, state.step, text,
                                     self.policy.in_scene(everything, np.array(state.object_position)))
         prediction = self.policy.step(hand, np.array(state.velocity), np.array(state.object_position))
-        command = RobotCommand(episode=state.episode, tick=state.tick,
+        command = RobotCommand(episode=state.episode, attempt=state.attempt, tick=state.tick,
                                displacement=prediction.displacement.tolist(),
                                direction=prediction.direction.tolist(), amplitude=float(prediction.amplitude))
         self.commands[state.tick] = command
@@ -249,19 +353,27 @@ def serve(args) -> int:
     """Run the learner role until stopped; returns the exit code."""
     recorder = Recorder(args.run_id, args.record)
     deadline = time.monotonic() + args.lifetime
-    with Service(ROLE, args.run_id, args.connect) as bus:
-        service = LearnerService(bus, recorder)
+    with Service(ROLE, args.run_id, args.connect, -1, args.auth) as bus:
+        service = LearnerService(bus, recorder, TeachingStore(args.data_dir))
+        service.peers.grace = args.grace
+        service.restore()
         k = bus.keys
-        for key in (k.learner_setup, k.sound(), k.demo(), k.learner_learn, k.scene()):
+        for key in (k.learner_setup, k.sound(), k.demo(), k.learner_learn, k.scene(), k.learner_holds):
             bus.queryable(key)
         bus.subscribe(k.robot_state)
         bus.subscribe(k.control)
         bus.watch(k.alive("demonstrator"))
-        bus.state = "waiting for the demonstrator"
+        bus.watch(k.alive("teacher"))
+        if bus.state == "starting":
+            bus.state = "waiting for the demonstrator"
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
+        bus.put(k.learner_holds, service.holdings())  # tell the demonstrator what needs no resend
         while not service.stopped:
             if time.monotonic() > deadline:
                 log(ROLE, f"lifetime of {args.lifetime} s over; stopping")
+                break
+            if service.peers.all_gone(("demonstrator", "teacher")):
+                log(ROLE, f"the demonstrator has been gone for {args.grace:g} s; stopping")
                 break
             bus.handle_next(service.handle, 0.5)
     recorder.close()

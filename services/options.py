@@ -11,9 +11,16 @@ import argparse
 from imitlang.options import add_experiment_options, non_negative_int
 
 __all__ = ["add_role_options", "add_router_options", "add_learner_options", "add_robot_options",
-           "add_demonstrator_options", "add_status_options", "add_run_options"]
+           "add_demonstrator_options", "add_status_options", "add_run_options", "add_credentials_options"]
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: Seconds a role may be missing before the others count it as gone (``--grace``).
+DEFAULT_GRACE = 30.0
+
+
+def _add_auth_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--auth", default=None, metavar="DIR",
+                        help="log in with the credentials in DIR (written by 'imitlang credentials')")
 
 
 def add_role_options(parser: argparse.ArgumentParser) -> None:
@@ -23,22 +30,40 @@ def add_role_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", default=None, help="write this process's Rerun recording to this .rrd")
     parser.add_argument("--lifetime", type=float, default=900.0,
                         help="give up and exit after this many seconds (default %(default)s)")
+    parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
+                        help="seconds a role may be missing before it counts as gone (default %(default)s)")
+    _add_auth_option(parser)
 
 
 def add_router_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--listen", default=DEFAULT_ENDPOINT, help="endpoint to listen on (default %(default)s)")
     parser.add_argument("--lifetime", type=float, default=None, help="exit after this many seconds (default: never)")
+    parser.add_argument("--auth", default=None, metavar="DIR",
+                        help="authentication and access control from DIR/router.json5 ('imitlang credentials')")
+
+
+def add_credentials_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, metavar="DIR", help="folder of router.json5 and <role>.json")
+    parser.add_argument("--listen", default="tcp/0.0.0.0:7447",
+                        help="the router's endpoint written into router.json5 (default %(default)s)")
+    parser.add_argument("--tls-ca", default=None, help="certificate authority (PEM) the roles trust: enables TLS")
+    parser.add_argument("--tls-cert", default=None, help="the router's certificate (PEM), signed by --tls-ca")
+    parser.add_argument("--tls-key", default=None, help="the router's private key (PEM)")
+    parser.add_argument("--mount", default=None, metavar="PATH",
+                        help="where DIR is mounted for the processes that read it (a container): paths inside start there")
 
 
 def add_learner_options(parser: argparse.ArgumentParser) -> None:
     add_role_options(parser)
+    parser.add_argument("--data-dir", default=None, metavar="DIR",
+                        help="store what is taught here before acknowledging it; reload it on start")
 
 
 def add_robot_options(parser: argparse.ArgumentParser) -> None:
     add_role_options(parser)
     parser.add_argument("--resend", type=float, default=1.0,
                         help="publish the state again after this many s without a command (default %(default)s)")
-    parser.add_argument("--give-up", type=float, default=30.0,
+    parser.add_argument("--give-up", type=float, default=120.0,
                         help="end an episode with no command for this long (default %(default)s)")
 
 
@@ -54,6 +79,8 @@ def add_demonstrator_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the learner and robot")
     parser.add_argument("--learn-timeout", type=float, default=300.0)
     parser.add_argument("--episode-timeout", type=float, default=120.0)
+    parser.add_argument("--attempts", type=int, default=5,
+                        help="times an episode is tried when faults interrupt it (default %(default)s)")
 
 
 def add_status_options(parser: argparse.ArgumentParser) -> None:
@@ -62,6 +89,7 @@ def add_status_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--role", default="learner", help="role to ask (default learner; '*' for all)")
     parser.add_argument("--timeout", type=float, default=5.0)
     parser.add_argument("--json", action="store_true")
+    _add_auth_option(parser)
 
 
 def add_run_options(parser: argparse.ArgumentParser) -> None:
@@ -72,3 +100,5 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=600.0, help="stop everything after this many seconds")
     parser.add_argument("--keep-parts", action="store_true", help="keep each process's own .rrd")
     parser.add_argument("--quiet", action="store_true", help="no progress lines from the roles")
+    parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
+                        help="seconds a role may be missing before the run counts it as gone (default %(default)s)")

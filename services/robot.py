@@ -5,9 +5,18 @@ the episode then runs on the main thread), ``episode/*`` (the outcome of a
 finished episode, for a demonstrator that missed the publication) and
 ``status/robot``. Per tick it publishes :class:`RobotState` on
 ``robot/state``, waits for the :class:`RobotCommand` of that tick on
-``robot/command`` (asking again every ``--resend`` seconds) and takes the
-world's step (:meth:`imitlang.control.Episode.advance`); it publishes
+``robot/command`` (publishing the state again every ``--resend`` seconds:
+a put made while the router is down is lost) and takes the world's step
+(:meth:`imitlang.control.Episode.advance`); it publishes
 :class:`EpisodeOutcome` on ``episode/<episode>`` when the episode is over.
+
+An episode is identified by (episode, attempt): a setup of the episode it
+is running with a higher attempt (the demonstrator redoes an episode a fault
+interrupted) aborts the current one and starts again; a setup it has seen
+already is acknowledged and changes nothing. With no command it waits while
+the learner is up or within its grace period (a restarting learner, a
+router outage), and ends the episode as an error when the learner has been
+gone longer, or after ``--give-up`` seconds.
 """
 
 from __future__ import annotations
@@ -22,7 +31,7 @@ from imitlang.protocol import EpisodeOutcome, EpisodeSetup, RobotCommand, RobotS
 from imitlang.recording import Recorder
 from imitlang.robot import SimulatedRobot
 
-from .bus import Item, Service, log
+from .bus import Item, Peers, Service, log
 
 ROLE = "robot"
 
@@ -30,35 +39,41 @@ ROLE = "robot"
 class RobotService:
     """State of the robot role between messages."""
 
-    def __init__(self, bus: Service, recorder: Recorder, resend: float, give_up: float) -> None:
+    def __init__(self, bus: Service, recorder: Recorder, resend: float, give_up: float, grace: float) -> None:
         self.bus = bus
         self.recorder = recorder
         self.resend = resend
         self.give_up = give_up
+        self.peers = Peers(grace)
         self.pending: deque[EpisodeSetup] = deque()
+        self.seen: set[tuple[int, int]] = set()
         self.outcomes: dict[int, EpisodeOutcome] = {}
-        self.commands: dict[tuple[int, int], RobotCommand] = {}
+        self.commands: dict[tuple[int, int, int], RobotCommand] = {}
         self.step = 0
-        self.episode: int | None = None
+        self.running: tuple[int, int] | None = None
         self.stopped = False
-        bus.status_extra = lambda: dict(episode=self.episode)
+        bus.status_extra = lambda: dict(episode=None if self.running is None else self.running[0])
 
     def handle(self, item: Item) -> None:
         keys = self.bus.keys
-        stop = self.bus.lifecycle(item)
+        stop = self.bus.lifecycle(item, self.peers)
         if stop is not None:
             self.stopped = self.stopped or stop
         elif item.key == keys.robot_command:
             command = self.bus.parse(RobotCommand, item)
             if command is not None:
-                self.commands[(command.episode, command.tick)] = command
+                self.commands[(command.episode, command.attempt, command.tick)] = command
         elif item.key.startswith(keys.robot_setup("")):
             setup = self.bus.parse(EpisodeSetup, item)
-            if setup is not None:
-                self.pending.append(setup)
-                self.bus.ack(item, str(setup.episode))
+            if setup is None:
+                return
+            self.bus.ack(item, str(setup.episode))
+            if (setup.episode, setup.attempt) in self.seen:  # a resend
+                return
+            self.seen.add((setup.episode, setup.attempt))
+            self.pending.append(setup)
         elif item.query is not None:
-            self.bus.reject(item, f"no handler for {item.key}")
+            self.bus.reject(item, f"no handler for {item.key}", "unknown key")
 
     def serve_outcome(self, query) -> None:
         """Direct answer of ``episode/<n>`` from the finished episodes."""
@@ -67,42 +82,49 @@ class RobotService:
         if outcome is not None:
             query.reply(query.key_expr, encode(outcome))
 
-    def _command(self, episode: int, tick: int) -> RobotCommand | None:
-        """Wait for the command of a tick, handling other input meanwhile."""
+    def superseded(self, setup: EpisodeSetup) -> bool:
+        return any(p.episode == setup.episode and p.attempt > setup.attempt for p in self.pending)
+
+    def _command(self, setup: EpisodeSetup, tick: int, state: RobotState) -> tuple[RobotCommand | None, str]:
+        """Wait for the command of a tick, handling other input meanwhile; (None, why) when there is none."""
+        key = (setup.episode, setup.attempt, tick)
         start = last_sent = time.monotonic()
-        while (episode, tick) not in self.commands:
+        while key not in self.commands:
             now = time.monotonic()
-            if now - start > self.give_up or self.stopped:
-                return None
+            if self.stopped:
+                return None, "stopped"
+            if self.superseded(setup):
+                return None, "aborted: the episode is redone"
+            if self.peers.gone("learner"):
+                return None, f"the learner has been gone for {self.peers.grace:g} s"
+            if now - start > self.give_up:
+                return None, f"no command for tick {tick} within {self.give_up:g} s"
             if now - last_sent > self.resend:
-                self.bus.put(self.bus.keys.robot_state, self._state)
+                self.bus.put(self.bus.keys.robot_state, state)
                 last_sent = now
-            item = self.bus.next(0.05)
-            if item is not None:
-                self.handle(item)
-        return self.commands.pop((episode, tick))
+            self.bus.handle_next(self.handle, 0.05)
+        return self.commands.pop(key), ""
 
     def run_episode(self, setup: EpisodeSetup) -> EpisodeOutcome:
         """Closed loop until the episode is over, or no command comes."""
-        self.episode = setup.episode
+        self.running = (setup.episode, setup.attempt)
         self.bus.state = f"episode {setup.episode}"
         stop = None if setup.stop is None else StopRule(
             np.array(setup.stop.outline), np.array(setup.stop.center), setup.stop.scale, setup.stop.laps,
             setup.check_every, setup.stop.measure)
         episode = Episode(SimulatedRobot(np.array(setup.hand_start), np.array(setup.object_position)),
                           setup.n_ticks, stop)
-        failed, detail = False, ""
+        ended_by, detail = None, ""
         while not episode.over:
             tick = episode.ticks
             hand, velocity, _ = episode.state()
-            self._state = RobotState(episode=setup.episode, tick=tick, step=self.step, hand=hand.tolist(),
-                                     velocity=velocity.tolist(), object_position=setup.object_position)
-            self.bus.put(self.bus.keys.robot_state, self._state)
-            command = self._command(setup.episode, tick)
+            state = RobotState(episode=setup.episode, attempt=setup.attempt, tick=tick, step=self.step,
+                               hand=hand.tolist(), velocity=velocity.tolist(), object_position=setup.object_position)
+            self.bus.put(self.bus.keys.robot_state, state)
+            command, detail = self._command(setup, tick, state)
             if command is None:
-                failed = True
-                detail = "stopped" if self.stopped else f"no command for tick {tick} within {self.give_up} s"
-                log(ROLE, detail)
+                ended_by = "aborted" if detail.startswith("aborted") else "error"
+                log(ROLE, f"episode {setup.episode} (attempt {setup.attempt}): {detail}")
                 break
             episode.advance(np.array(command.displacement))
             self.recorder.robot_tick(setup.episode, tick, self.step, episode.path, setup.object_position)
@@ -110,11 +132,11 @@ class RobotService:
         path = episode.path
         self.recorder.episode_end(setup.episode, len(path) - 1, self.step, path)
         self.step += 1  # a gap between episodes on the reproduction timeline
-        self.commands = {k: v for k, v in self.commands.items() if k[0] != setup.episode}
-        outcome = EpisodeOutcome(episode=setup.episode, ticks=len(path) - 1, path=path.tolist(),
-                                 ended_by="error" if failed else episode.ended_by, detail=detail)
+        self.commands = {k: v for k, v in self.commands.items() if k[:2] != self.running}
+        outcome = EpisodeOutcome(episode=setup.episode, attempt=setup.attempt, ticks=len(path) - 1,
+                                 path=path.tolist(), ended_by=ended_by or episode.ended_by, detail=detail)
         self.outcomes[setup.episode] = outcome
-        self.episode = None
+        self.running = None
         self.bus.state = "idle"
         return outcome
 
@@ -123,19 +145,26 @@ def serve(args) -> int:
     """Run the robot role until stopped; returns the exit code."""
     recorder = Recorder(args.run_id, args.record)
     deadline = time.monotonic() + args.lifetime
-    with Service(ROLE, args.run_id, args.connect) as bus:
-        service = RobotService(bus, recorder, args.resend, args.give_up)
+    with Service(ROLE, args.run_id, args.connect, -1, args.auth) as bus:
+        service = RobotService(bus, recorder, args.resend, args.give_up, args.grace)
         k = bus.keys
         bus.queryable(k.robot_setup())
         bus.queryable(k.episode(), direct=service.serve_outcome)
         bus.subscribe(k.robot_command)
         bus.subscribe(k.control)
         bus.watch(k.alive("demonstrator"))
+        bus.watch(k.alive("learner"))
         bus.state = "idle"
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
         while not service.stopped and time.monotonic() < deadline:
+            if service.peers.all_gone(("demonstrator", "teacher")):
+                log(ROLE, f"the demonstrator has been gone for {args.grace:g} s; stopping")
+                break
             if service.pending:
-                outcome = service.run_episode(service.pending.popleft())
+                setup = service.pending.popleft()
+                if service.superseded(setup):
+                    continue
+                outcome = service.run_episode(setup)
                 bus.put(k.episode(outcome.episode), outcome)
                 continue
             bus.handle_next(service.handle, 0.5)

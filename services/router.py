@@ -1,7 +1,11 @@
 """A Zenoh router in this process (``imitlang router --listen tcp/127.0.0.1:7447``).
 
 Zenoh's Python package runs in router mode, so no other binary is needed; a
-deployment may use the official ``eclipse/zenoh`` router instead.
+deployment may use the official ``eclipse/zenoh`` router instead, with the
+same configuration. With ``--auth DIR`` it reads ``DIR/router.json5``
+(``imitlang credentials``): user/password authentication and the access
+control of :mod:`imitlang.services.security`; ``--listen`` replaces the
+endpoint written there.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ def serve(args) -> int:
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
-    session = zenoh.open(router_config(args.listen))
+    session = zenoh.open(router_config(args.listen, args.auth))
     try:
         log(ROLE, f"listening on {args.listen}")
         done.wait(args.lifetime)

@@ -16,7 +16,7 @@ def serve(args) -> int:
     """Print each answering role's status (or JSON with ``args.json``); 1 when none answers."""
     keys = Keys(args.run_id)
     statuses = []
-    with zenoh.open(client_config(args.connect, int(args.timeout * 1000))) as session:
+    with zenoh.open(client_config(args.connect, int(args.timeout * 1000), args.auth, "status")) as session:
         for reply in session.get(keys.status(args.role or "*"), timeout=args.timeout, **ALL_REPLIES):
             if reply.ok is not None:
                 statuses.append(decode(StatusMessage, reply.ok.payload.to_bytes()))
@@ -37,5 +37,7 @@ def serve(args) -> int:
                     f"speech {'triggers' if t.speech_triggers else 'irrelevant'})" for t in s.tasks)
         if s.errors:
             line += f"; {s.errors} inputs rejected"
+            if s.refusals:
+                line += " (" + ", ".join(f"{n} {reason}" for reason, n in sorted(s.refusals.items())) + ")"
         print(line)
     return 0

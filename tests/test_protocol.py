@@ -79,7 +79,7 @@ def test_empty_payload():
 
 def test_scene_message_carries_no_task():
     fields = set(p.SceneMessage.model_fields)
-    assert fields == {"episode", "hand_start", "object_position", "speech", "utterance"}
+    assert fields == {"episode", "attempt", "hand_start", "object_position", "speech", "utterance"}
 
 
 def test_every_model_exports_a_json_schema():

@@ -40,14 +40,16 @@ def scenario_file(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory, scenario_file):
-    """One whole ``imitlang run``: (out dir, run id, exit code, seconds, output)."""
-    out = tmp_path_factory.mktemp("recordings")
+    """One whole ``imitlang run`` from another folder, with relative paths: (out dir, run id, exit code,
+    seconds, output)."""
+    caller = tmp_path_factory.mktemp("caller")
+    (caller / "short.json").write_text(scenario_file.read_text())
     started = time.monotonic()
     done = subprocess.run(
-        [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario_file), "--seed", str(SEED),
-         "--speech", "oracle", "--out", str(out), "--run-id", "itest", "--timeout", "240"],
-        cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
-    return out, "itest", done.returncode, time.monotonic() - started, done.stdout + done.stderr
+        [sys.executable, "-m", "imitlang", "run", "--scenario", "short.json", "--seed", str(SEED),
+         "--speech", "oracle", "--out", "recordings", "--run-id", "itest", "--timeout", "240"],
+        cwd=caller, env=ENV, capture_output=True, text=True, timeout=300)
+    return caller / "recordings", "itest", done.returncode, time.monotonic() - started, done.stdout + done.stderr
 
 
 def test_run_finds_the_tasks_and_leaves_both_files(run):
@@ -64,13 +66,16 @@ def test_run_finds_the_tasks_and_leaves_both_files(run):
                             timeout=60)
     assert verify.returncode == 0, verify.stderr
     assert not (out / f"{run_id}.parts").exists()
+    assert (out / f"{run_id}.data" / "learner" / "learned.json").exists()  # the run's data folder, in the caller's
     assert "ARI 1.000" in output
 
 
 def test_no_process_is_left_behind(run):
     out, run_id, code, _, output = run
-    left = subprocess.run(["pgrep", "-f", f"--run {run_id}"], capture_output=True, text=True)
-    assert left.stdout.strip() == "", left.stdout
+    from deployment import pids_matching
+
+    assert pids_matching(f"--run {run_id}") == []
+    assert pids_matching(f"imitlang router .*{run_id}") == []
 
 
 def test_recording_holds_every_grouping_step_and_episode(run):

@@ -142,7 +142,7 @@ def test_make_source_errors(tmp_path):
         make_source("radio")
     with pytest.raises(ValueError, match="path"):
         make_source("directory")
-    with pytest.raises(FileNotFoundError, match="does not exist"):
+    with pytest.raises(FileNotFoundError, match="--speech-dir .*no such folder"):
         make_source("directory", path=tmp_path / "nope")
     with pytest.raises(FileNotFoundError, match="no WAV file"):
         WavDirectorySource(tmp_path)

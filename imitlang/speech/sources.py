@@ -334,7 +334,7 @@ class WavDirectorySource(SpeechSource):
                  check=True):
         self.path = Path(path)
         if not self.path.is_dir():
-            raise FileNotFoundError(f"speech directory {str(self.path)!r} does not exist")
+            raise FileNotFoundError(f"--speech-dir {str(self.path)!r}: no such folder")
         self.mapping_file = None if mapping_file is None else str(mapping_file)
         if mapping_file is not None:
             mapping = _read_mapping(mapping_file, self.path)
