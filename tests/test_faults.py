@@ -17,21 +17,11 @@ import time
 
 import pytest
 
-from deployment import ENV, ROOT, Deployment, pids_matching, reference, same_results, short_scenario
+from deployment import ENV, ROOT, Deployment, pids_matching, same_results
 
 pytestmark = pytest.mark.integration
 
 SEED = 0
-
-
-@pytest.fixture(scope="module")
-def scenario(tmp_path_factory):
-    return short_scenario(tmp_path_factory.mktemp("scenario"))
-
-
-@pytest.fixture(scope="module")
-def undisturbed(scenario):
-    return reference(scenario, SEED)
 
 
 def complete_and_equal(deployment: Deployment, undisturbed: dict) -> dict:
@@ -42,8 +32,8 @@ def complete_and_equal(deployment: Deployment, undisturbed: dict) -> dict:
     return record
 
 
-def test_learner_killed_mid_teaching_and_restarted(tmp_path, scenario, undisturbed):
-    with Deployment(tmp_path, scenario, SEED) as d:
+def test_learner_killed_mid_teaching_and_restarted(tmp_path, scenario_file, undisturbed):
+    with Deployment(tmp_path, scenario_file, SEED) as d:
         d.start_all()
         d.wait_for("learner", "(3 of 20)", 90)
         d.kill("learner")
@@ -57,8 +47,8 @@ def test_learner_killed_mid_teaching_and_restarted(tmp_path, scenario, undisturb
         assert d.status("learner") is None  # the learner has stopped with the run
 
 
-def test_learner_killed_after_grouping_and_restarted(tmp_path, scenario, undisturbed):
-    with Deployment(tmp_path, scenario, SEED) as d:
+def test_learner_killed_after_grouping_and_restarted(tmp_path, scenario_file, undisturbed):
+    with Deployment(tmp_path, scenario_file, SEED) as d:
         d.start_all()
         d.wait_for("demonstrator", "episode 0:", 120)
         d.kill("learner")
@@ -69,8 +59,8 @@ def test_learner_killed_after_grouping_and_restarted(tmp_path, scenario, undistu
         assert record["episodes_redone"] >= 1
 
 
-def test_robot_killed_mid_episode_and_restarted(tmp_path, scenario, undisturbed):
-    with Deployment(tmp_path, scenario, SEED) as d:
+def test_robot_killed_mid_episode_and_restarted(tmp_path, scenario_file, undisturbed):
+    with Deployment(tmp_path, scenario_file, SEED) as d:
         d.start_all()
         d.wait_for("demonstrator", "episode 1:", 120)
         time.sleep(0.5)  # in episode 2 (580 ticks)
@@ -81,8 +71,8 @@ def test_robot_killed_mid_episode_and_restarted(tmp_path, scenario, undisturbed)
         assert record["episodes"][2]["attempts"] >= 2
 
 
-def test_router_stopped_5_s_during_teaching_and_during_reproduction(tmp_path, scenario, undisturbed):
-    with Deployment(tmp_path, scenario, SEED) as d:
+def test_router_stopped_5_s_during_teaching_and_during_reproduction(tmp_path, scenario_file, undisturbed):
+    with Deployment(tmp_path, scenario_file, SEED) as d:
         d.start_all()
         d.wait_for("learner", "(3 of 20)", 90)
         d.kill("router")
@@ -97,8 +87,8 @@ def test_router_stopped_5_s_during_teaching_and_during_reproduction(tmp_path, sc
         assert record["episodes"][2]["attempts"] >= 2
 
 
-def test_learner_stopped_20_s(tmp_path, scenario, undisturbed):
-    with Deployment(tmp_path, scenario, SEED, grace=30.0) as d:
+def test_learner_stopped_20_s(tmp_path, scenario_file, undisturbed):
+    with Deployment(tmp_path, scenario_file, SEED, grace=30.0) as d:
         d.start_all()
         d.wait_for("demonstrator", "episode 0:", 120)
         time.sleep(0.3)
@@ -108,9 +98,9 @@ def test_learner_stopped_20_s(tmp_path, scenario, undisturbed):
         complete_and_equal(d, undisturbed)
 
 
-def test_a_fault_longer_than_the_grace_ends_the_run_and_keeps_the_finished_episodes(tmp_path, scenario,
+def test_a_fault_longer_than_the_grace_ends_the_run_and_keeps_the_finished_episodes(tmp_path, scenario_file,
                                                                                       undisturbed):
-    with Deployment(tmp_path, scenario, SEED, grace=4.0) as d:
+    with Deployment(tmp_path, scenario_file, SEED, grace=4.0) as d:
         d.start_all()
         d.wait_for("demonstrator", "episode 1:", 120)
         d.kill("robot")  # and never started again
@@ -131,10 +121,10 @@ def _pids_of_run(run_id: str) -> list[str]:
 class Launched:
     """``imitlang run`` as a process whose progress lines the test reads."""
 
-    def __init__(self, out, scenario, run_id: str) -> None:
+    def __init__(self, out, scenario_file, run_id: str) -> None:
         self.run_id = run_id
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario), "--seed", str(SEED), "--speech",
+            [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario_file), "--seed", str(SEED), "--speech",
              "oracle", "--out", str(out), "--run-id", run_id, "--timeout", "240"],
             cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
@@ -153,8 +143,8 @@ class Launched:
         return "".join(self.lines) + out
 
 
-def test_imitlang_run_restarts_a_killed_learner(tmp_path, scenario, undisturbed):
-    run = Launched(tmp_path, scenario, "restart-learner")
+def test_imitlang_run_restarts_a_killed_learner(tmp_path, scenario_file, undisturbed):
+    run = Launched(tmp_path, scenario_file, "restart-learner")
     run.read_until("(5 of 20)", 120)
     learner = pids_matching("imitlang learner .*--run restart-learner")
     assert len(learner) == 1
@@ -167,8 +157,8 @@ def test_imitlang_run_restarts_a_killed_learner(tmp_path, scenario, undisturbed)
     assert _pids_of_run("restart-learner") == []
 
 
-def test_no_process_outlives_a_launcher_killed_with_sigkill(tmp_path, scenario):
-    run = Launched(tmp_path, scenario, "orphans")
+def test_no_process_outlives_a_launcher_killed_with_sigkill(tmp_path, scenario_file):
+    run = Launched(tmp_path, scenario_file, "orphans")
     run.read_until("(3 of 20)", 120)
     assert len(_pids_of_run("orphans")) == 4  # the router and the three roles
     run.proc.kill()

@@ -19,19 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from deployment import ENV, ROOT, Deployment, free_port, reference, same_results, short_scenario
+from deployment import ENV, ROOT, Deployment, free_port, same_results
 
 SEED = 0
-
-
-@pytest.fixture(scope="module")
-def scenario(tmp_path_factory):
-    return short_scenario(tmp_path_factory.mktemp("scenario"))
-
-
-@pytest.fixture(scope="module")
-def undisturbed(scenario):
-    return reference(scenario, SEED)
 
 
 # -- the files ---------------------------------------------------------------
@@ -106,10 +96,10 @@ def _open(deployment: Deployment, role: str | None, auth: Path | None = None, ti
 
 
 @pytest.mark.integration
-def test_a_client_without_or_with_wrong_credentials_cannot_connect(tmp_path, scenario):
+def test_a_client_without_or_with_wrong_credentials_cannot_connect(tmp_path, scenario_file):
     import zenoh
 
-    with Deployment(tmp_path, scenario) as d:
+    with Deployment(tmp_path, scenario_file) as d:
         d.start("router")
         d.wait_for("router", "listening on", 20)
         with pytest.raises(zenoh.ZError):
@@ -143,7 +133,9 @@ class Stranger(threading.Thread):
     def __init__(self, deployment: Deployment, role: str, fakes) -> None:
         super().__init__(daemon=True)
         self.session = _open(deployment, role, timeout_ms=10000)
-        self.keys = __import__("imitlang.protocol", fromlist=["Keys"]).Keys(deployment.run_id)
+        from imitlang.protocol import Keys
+
+        self.keys = Keys(deployment.run_id)
         self.fakes = fakes
         self.answered: list[str] = []
         self.refused: list[str] = []
@@ -210,10 +202,10 @@ def _robot_fakes(keys):
 
 
 @pytest.mark.integration
-def test_strangers_and_other_roles_change_nothing_that_was_taught(tmp_path, scenario, undisturbed):
+def test_strangers_and_other_roles_change_nothing_that_was_taught(tmp_path, scenario_file, undisturbed):
     from imitlang.protocol import DemonstrationMessage, encode
 
-    with Deployment(tmp_path, scenario) as d:
+    with Deployment(tmp_path, scenario_file) as d:
         d.start("router")
         d.wait_for("router", "listening on", 20)
         strangers = [Stranger(d, "robot", lambda k: _teaching_fakes(k)),
@@ -279,11 +271,11 @@ def _certificates(folder: Path) -> dict:
 
 
 @pytest.mark.integration
-def test_over_tls_the_run_completes_and_equals_the_undisturbed_one(tmp_path, scenario, undisturbed):
+def test_over_tls_the_run_completes_and_equals_the_undisturbed_one(tmp_path, scenario_file, undisturbed):
     tls = _certificates(tmp_path)
     port = free_port()
     endpoints = {"listen": f"tls/127.0.0.1:{port}", "connect": f"tls/localhost:{port}"}
-    with Deployment(tmp_path, scenario, tls=tls, endpoints=endpoints) as d:
+    with Deployment(tmp_path, scenario_file, tls=tls, endpoints=endpoints) as d:
         assert json.loads((d.auth / "router.json5").read_text())["transport"]["link"]["tls"]
         d.start_all()
         code, record = d.finish()
@@ -339,11 +331,11 @@ def namespaces():
 
 
 @pytest.mark.integration
-def test_across_network_namespaces_with_a_link_cut_for_5_s(tmp_path, scenario, undisturbed, namespaces):
+def test_across_network_namespaces_with_a_link_cut_for_5_s(tmp_path, scenario_file, undisturbed, namespaces):
     names, links = namespaces
     wrap = {role: ["ip", "netns", "exec", ns] for role, ns in names.items()}
     endpoints = {"listen": "tcp/0.0.0.0:7447", "connect": "tcp/198.18.1.1:7447"}
-    with Deployment(tmp_path, scenario, wrap=wrap, endpoints=endpoints, grace=30.0) as d:
+    with Deployment(tmp_path, scenario_file, wrap=wrap, endpoints=endpoints, grace=30.0) as d:
         for role, n in SUBNET.items():  # each role reaches the router on its own link
             d.argv[role][d.argv[role].index("--connect") + 1] = f"tcp/198.18.{n}.1:7447"
         d.start_all()

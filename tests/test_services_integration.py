@@ -27,18 +27,6 @@ ENV = {**os.environ, "RERUN_ANALYTICS": "off"}
 
 
 @pytest.fixture(scope="module")
-def scenario_file(tmp_path_factory):
-    from imitlang.scenario import load_scenario
-
-    data = json.loads(load_scenario("paper2010").to_json())
-    data["reproduction_scenes_per_task"] = 1
-    data["name"] = "paper2010-short"
-    path = tmp_path_factory.mktemp("scenario") / "short.json"
-    path.write_text(json.dumps(data))
-    return path
-
-
-@pytest.fixture(scope="module")
 def run(tmp_path_factory, scenario_file):
     """One whole ``imitlang run`` from another folder, with relative paths: (out dir, run id, exit code,
     seconds, output)."""
@@ -189,7 +177,10 @@ def test_malformed_input_is_reported_and_the_learner_keeps_serving(tmp_path):
             assert replies and replies[0].err is not None
             assert "hand" in replies[0].err.payload.to_bytes().decode()
             session.put(keys.robot_state, b"{not json")
-            time.sleep(0.5)
+            deadline = time.monotonic() + 10
+            while len(errors) < 2 and time.monotonic() < deadline:
+                time.sleep(0.1)
+            time.sleep(0.3)  # and no more than these two come
             assert len(errors) == 2 and "DemonstrationMessage" in errors[0].problem
             assert errors[1].key == keys.robot_state
             status = [decode(StatusMessage, r.ok.payload.to_bytes())
