@@ -204,9 +204,7 @@ def cmd_scenario_list(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_bench
 
-    results = run_bench(repeat=args.repeat)
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    run_bench(repeat=args.repeat, quick=args.quick, json_path=args.json, plot_path=args.plot)
     return 0
 
 
@@ -248,9 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", default=None, help="a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
     sw.set_defaults(func=cmd_sweep)
 
-    bench = sub.add_parser("bench", help="time speech encoding, an ILO-GMR tick and the grouping")
-    bench.add_argument("--repeat", type=int, default=100)
+    bench = sub.add_parser("bench", help="time the grouping, ILO-GMR, the local fits, DTW and speech against the peers")
+    bench.add_argument("--repeat", type=positive_int, default=20, help="repetitions of each timing (default 20)")
+    bench.add_argument("--quick", action="store_true", help="grouping up to 80 demonstrations, no imitlang run")
     bench.add_argument("--json", default=None, help="write the numbers here")
+    bench.add_argument("--plot", default=None, help="write the log-log plot of grouping time here (PNG)")
     bench.set_defaults(func=cmd_bench)
 
     se = sub.add_parser("speech-eval", help="how well the learner's hearing identifies the trigger words")
