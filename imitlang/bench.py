@@ -20,9 +20,11 @@ they come with the ``bench`` and ``dev`` extras.
   state by ours and by ``gmr`` (``GMM.from_samples`` + ``predict``); the
   error is the distance of the predicted output to the left-out
   demonstration's true output there, and the ratio is ours over ``gmr``'s;
-- ``dtw_pair_ms`` and ``dtw_vs_dtaidistance_ratio``: two utterances'
-  trajectories exactly as the encoder builds them (recorded-speech
-  settings), :func:`imitlang.speech.dtw.dtw_distance` and
+- ``dtw_pair_ms`` and ``dtw_vs_dtaidistance_ratio``: two recorded
+  utterances' trajectories exactly as the encoder builds them
+  (recorded-speech settings; the Free Spoken Digit Dataset beside the
+  repository when it is there, synthesized utterances otherwise, named in
+  ``speech_utterances``), :func:`imitlang.speech.dtw.dtw_distance` and
   ``dtaidistance.dtw_ndim.distance_fast`` on the same arrays (a ratio above
   1: ours is slower; dtaidistance's step pattern differs, so only the time
   is compared);
@@ -183,7 +185,12 @@ def bench_local_fit(learner, rng: np.random.Generator, n_sets: int) -> dict:
             "local_fit_sets": len(sets)}
 
 
-def bench_speech(rng: np.random.Generator, repeat: int) -> dict:
+#: Recorded speech the bench uses when it is there (the Free Spoken Digit Dataset beside the repository).
+FSDD = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "fsdd" / "recordings"
+
+
+def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path | None = None) -> dict:
+    """Encoding and DTW on recorded utterances (``speech_dir``, or FSDD when present), else synthesized ones."""
     from dtaidistance import dtw_ndim
 
     from .hearing import AudioHearing
@@ -191,8 +198,12 @@ def bench_speech(rng: np.random.Generator, repeat: int) -> dict:
     from .speech.prototypes import SpeechEncoder
     from .speech.sources import WavDirectorySource, make_source
 
-    words = ["flower", "triangle", "point"]
-    source = make_source("synthesizer")
+    folder = Path(speech_dir) if speech_dir else (FSDD if FSDD.is_dir() else None)
+    if folder is not None:
+        source = make_source("directory", path=folder)
+        words = sorted(source.words())[:3]
+    else:
+        source, words = make_source("synthesizer"), ["flower", "triangle", "point"]
     hearing = AudioHearing(source, words)
     hearing.hear_demonstrations([], rng)
     sounds = [source.utterance(words[i % 3], rng) for i in range(repeat + 1)]
@@ -203,8 +214,10 @@ def bench_speech(rng: np.random.Generator, repeat: int) -> dict:
     a, b = recorded.trajectory(sounds[0]), recorded.trajectory(sounds[1])
     ours = median_ms(lambda: dtw_distance(a, b), 10 * repeat, warmup=3)
     peer = median_ms(lambda: dtw_ndim.distance_fast(a, b), 10 * repeat, warmup=3)
-    return {"speech_encode_ms": encode, "dtw_pair_ms": ours, "dtw_dtaidistance_ms": peer,
-            "dtw_vs_dtaidistance_ratio": ours / peer, "dtw_frames": [len(a), len(b)], "dtw_dims": int(a.shape[1])}
+    return {"speech_encode_ms": encode, "speech_utterances": "synthesizer" if folder is None else str(folder),
+            "speech_utterance_s": float(np.median([len(x.wave) / x.sample_rate for x in sounds])),
+            "dtw_pair_ms": ours, "dtw_dtaidistance_ms": peer, "dtw_vs_dtaidistance_ratio": ours / peer,
+            "dtw_frames": [len(a), len(b)], "dtw_dims": int(a.shape[1])}
 
 
 def bench_evaluate_seed() -> dict:
@@ -230,8 +243,10 @@ def bench_run_seed0() -> dict:
         done = subprocess.run([sys.executable, "-m", "imitlang", "run", "--seed", "0", "--out", out, "--run-id",
                                "bench", "--quiet"], capture_output=True, text=True, timeout=900)
         seconds = time.perf_counter() - t
+        results = Path(out) / "bench.json"
+        why = json.loads(results.read_text()).get("reason", "") if results.exists() else ""
     if done.returncode != 0:
-        raise RuntimeError(f"imitlang run --seed 0 failed ({done.returncode}): {done.stderr.strip()[-500:]}")
+        raise RuntimeError(f"imitlang run --seed 0 failed ({done.returncode}): {why or done.stderr.strip()[-500:]}")
     return {"run_seed0_s": seconds}
 
 
@@ -257,7 +272,8 @@ def print_table(r: dict, out=sys.stdout) -> None:
          f"{r['dtw_pair_ms']:.3f} ms", ""),
         ("DTW, dtaidistance (peer)", f"{r['dtw_dtaidistance_ms']:.3f} ms", ""),
         ("  ratio ours / dtaidistance", f"{r['dtw_vs_dtaidistance_ratio']:.2f}", "<= 1.5"),
-        ("speech encode, recorded settings", f"{r['speech_encode_ms']:.2f} ms", "<= 3 ms"),
+        (f"speech encode, recorded settings ({r['speech_utterance_s']:.2f} s utterances)",
+         f"{r['speech_encode_ms']:.2f} ms", "<= 3 ms"),
         ("evaluate one paper2010 seed (synthesizer)", f"{r['evaluate_seed_s']:.1f} s", "<= 4 s"),
         ("imitlang run --seed 0", "-" if r.get("run_seed0_s") is None else f"{r['run_seed0_s']:.1f} s", "<= 15 s"),
     ]

@@ -159,7 +159,8 @@ def cmd_group(args: argparse.Namespace) -> int:
         for state in result.history:
             recorder.grouping_state(state)
         recorder.grouping_result(f"**{result.n_tasks} tasks found** in {len(demos)} demonstrations of {args.file}",
-                                 len(result.history) - 1)
+                                 len(result.history) - 1, result.labels,
+                                 [config.framings[f].name for f in result.framings])
         recorder.close()
     framings = [config.framings[f].name for f in result.framings]
     out = {"file": str(args.file), "variant": args.variant, "demonstrations": len(demos),
@@ -205,6 +206,37 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_bench
 
     run_bench(repeat=args.repeat, quick=args.quick, json_path=args.json, plot_path=args.plot)
+    return 0
+
+
+def _loaded(paths: list[str]):
+    from .recording import load
+
+    names = [Path(p).stem for p in paths]
+    if len(set(names)) < len(names):
+        names = [str(p) for p in paths]
+    return [(name, load(p)) for name, p in zip(names, paths)]
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from .report import format_summary, summary
+
+    runs = _loaded(args.recordings)
+    out = {}
+    for name, run in runs:
+        out[name] = summary(run)
+        print(format_summary(name, out[name]))
+    if args.json:
+        Path(args.json).write_text(json.dumps(out if len(runs) > 1 else out[runs[0][0]], indent=2) + "\n")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .report import write_report
+
+    started = time.monotonic()
+    written = write_report(_loaded(args.recordings), args.out)
+    print(f"wrote {', '.join(p.name for p in written)} in {args.out} ({time.monotonic() - started:.1f} s)")
     return 0
 
 
@@ -267,6 +299,16 @@ def build_parser() -> argparse.ArgumentParser:
     gr.add_argument("--json", default=None, help="write tasks_found, labels, framings and ari here")
     gr.add_argument("--record", default=None, help="write the grouping's Rerun recording here (.rrd)")
     gr.set_defaults(func=cmd_group)
+
+    ins = sub.add_parser("inspect", help="what a recording holds: the grouping, the tasks, the episodes")
+    ins.add_argument("recordings", nargs="+", metavar="RUN.rrd")
+    ins.add_argument("--json", default=None, help="write the summary here")
+    ins.set_defaults(func=cmd_inspect)
+
+    rep = sub.add_parser("report", help="figures and report.md from one recording, or several side by side")
+    rep.add_argument("recordings", nargs="+", metavar="RUN.rrd")
+    rep.add_argument("--out", default="report", help="folder of the figures and report.md (default %(default)s)")
+    rep.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("scenario", help="built-in scenarios")
     sc_sub = sc.add_subparsers(dest="scenario_command", required=True)

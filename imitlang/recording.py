@@ -5,7 +5,9 @@ to an observer and the services call a :class:`Recorder`. Every process of a
 run opens its own :class:`Recorder` with the run id as ``recording_id`` and
 saves its own ``.rrd``; the launcher merges them (``rerun rrd merge``) with
 the blueprint of :func:`blueprint` into one recording. ``docs/recordings.md``
-lists the entities and timelines.
+lists the entities and timelines. :func:`load` reads a recording back as
+plain arrays (the grouping step by step, the tasks found, the demonstrations
+and every episode), for analysis and figures (:mod:`imitlang.report`).
 
 Timelines
 ---------
@@ -20,6 +22,7 @@ Timelines
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
@@ -29,7 +32,8 @@ os.environ.setdefault("RERUN_ANALYTICS", "off")
 import rerun as rr  # noqa: E402
 import rerun.blueprint as rrb  # noqa: E402
 
-__all__ = ["APP_ID", "Recorder", "blueprint", "episode_timeline", "palette", "save_blueprint"]
+__all__ = ["APP_ID", "Recorder", "blueprint", "episode_timeline", "palette", "save_blueprint", "load", "RecordedRun",
+           "RecordedEpisode"]
 
 APP_ID = "imitlang"
 PATH_EVERY = 4  # the growing hand path is re-logged every this many ticks
@@ -174,26 +178,37 @@ class Recorder:
         for framing in self._framings:
             self.rec.log(f"grouping/framing_{framing.name}/demos", rr.LineStrips2D.from_fields(colors=colors))
 
-    def grouping_result(self, text: str, step: int) -> None:
-        """What the grouping found, as markdown, at its last step."""
+    def grouping_result(self, text: str, step: int, labels: Sequence[int] | None = None,
+                        framings: Sequence[str] | None = None) -> None:
+        """What the grouping found, at its last step: markdown for the viewer and, as data
+        (``grouping/tasks``), each demonstration's task and each task's framing."""
         if not self.enabled:
             return
         self._grouping_time(step)
         self.rec.log("grouping/result", rr.TextDocument(text, media_type="text/markdown"))
+        if labels is not None and framings is not None:
+            self.rec.log("grouping/tasks", rr.AnyValues(labels=[int(v) for v in labels],
+                                                        framings=[str(f) for f in framings]))
 
     # -- reproduction ---------------------------------------------------
-    def selection(self, episode: int, step: int, text: str, task_points: np.ndarray | None = None) -> None:
+    def selection(self, episode: int, step: int, text: str, task_points: np.ndarray | None = None,
+                  task: int | None = None, framing: str | None = None) -> None:
         """The task and framing chosen for an episode, and the task's data in the scene.
 
         Parameters
         ----------
         task_points : array, shape (n_samples, 2), optional
             The task's samples placed in this scene through its framing.
+        task, framing : int and str, optional
+            The selected task (index among the tasks found) and its framing,
+            also logged as data (``reproduction/selected``).
         """
         if not self.enabled:
             return
         self._episode_time(step, episode, 0)
         self.rec.log("reproduction/selection", rr.TextDocument(text, media_type="text/markdown"))
+        if task is not None:
+            self.rec.log("reproduction/selected", rr.AnyValues(task=int(task), framing=str(framing)))
         if task_points is not None:
             self.rec.log("reproduction/task_data", rr.Points2D(task_points, radii=0.006, colors=(150, 150, 150)))
 
@@ -250,7 +265,7 @@ class Recorder:
         self.rec.log("reproduction/result", rr.TextDocument(text, media_type="text/markdown"))
         self.rec.log(f"episodes/ep_{episode:03d}/score",
                      rr.AnyValues(**{k: (v if v is not None else float("nan")) for k, v in score.items()
-                                     if isinstance(v, (bool, int, float)) or v is None}))
+                                     if isinstance(v, (bool, int, float, str)) or v is None}))
 
     # -- data (demonstrator) --------------------------------------------
     def raw_demonstrations(self, ids: Sequence[str], hands: Sequence[np.ndarray], objects: np.ndarray,
@@ -287,3 +302,187 @@ class Recorder:
             self.rec.flush()
             self.rec.disconnect()
             self.enabled = False
+
+
+# --------------------------------------------------------------------- reading a run back
+
+
+@dataclass
+class RecordedEpisode:
+    """One reproduction as a recording holds it.
+
+    Attributes
+    ----------
+    episode : int
+    path : array, shape (ticks + 1, 2)
+        The hand's path.
+    object_position : array, shape (2,) or None
+    ideal_shape : array, shape (n, 2) or None
+        The outline the scene was set for (the evaluator's view).
+    selected_task : int or None
+        Index among the tasks found (the learner's choice).
+    framing : str or None
+    neighbours : dict of int to array, shape (N, 2)
+        The local samples ILO-GMR used at each tick, placed in the scene.
+    score : dict
+        The demonstrator's scored outcome (``success``, ``ticks``, ``laps``,
+        ``reproduction_error``, the true ``task`` and the ``selected_task``
+        found-task name, ...).
+    """
+
+    episode: int
+    path: np.ndarray | None = None
+    object_position: np.ndarray | None = None
+    ideal_shape: np.ndarray | None = None
+    selected_task: int | None = None
+    framing: str | None = None
+    neighbours: dict = field(default_factory=dict)
+    score: dict = field(default_factory=dict)
+
+
+@dataclass
+class RecordedRun:
+    """What a recording holds, as plain arrays (:func:`load`).
+
+    Attributes
+    ----------
+    memberships : array, shape (n_steps + 1, n_demos, n_candidates)
+        Every grouping step, step 0 the initial memberships.
+    tension, mass : array, shape (n_steps + 1, n_candidates)
+    labels : array of int, shape (n_demos,) or None
+        Each demonstration's task found.
+    framings : list of str or None
+        Each task's framing.
+    demonstration_ids : list of str
+    demonstrations : list of array, shape (n_samples, 2)
+        The hand paths as given (demonstrator), or as grouped (learner).
+    objects : array, shape (n_demos, 2) or None
+    speech : array, shape (n_demos, k) or None
+        The demonstrations' speech vectors (as the demonstrator recorded them).
+    framed : dict of str to list of array, shape (n_samples, 2)
+        Each demonstration's path seen in each framing of the grouping.
+    episodes : list of RecordedEpisode
+    """
+
+    memberships: np.ndarray
+    tension: np.ndarray
+    mass: np.ndarray
+    labels: np.ndarray | None
+    framings: list | None
+    demonstration_ids: list
+    demonstrations: list
+    objects: np.ndarray | None
+    speech: np.ndarray | None
+    framed: dict
+    episodes: list
+
+    def certainty(self, high: float = 0.95, low: float = 0.005) -> np.ndarray:
+        """Fraction of memberships above ``high`` or below ``low`` at each step, shape (n_steps + 1,)
+        (the paper's figure 2)."""
+        m = self.memberships
+        return np.mean((m > high) | (m < low), axis=(1, 2))
+
+
+def _columns(batch) -> tuple[dict, dict]:
+    """(index columns, data columns) of a chunk's record batch, by name."""
+    index, data = {}, {}
+    for i, f in enumerate(batch.schema):
+        kind = (f.metadata or {}).get(b"rerun:kind")
+        (index if kind == b"index" else data if kind == b"data" else {})[f.name] = batch.column(i)
+    return index, data
+
+
+def _first(values):
+    return values[0] if isinstance(values, list) and len(values) == 1 else values
+
+
+def load(path: str | Path) -> RecordedRun:
+    """Read a recording (``.rrd``) back as data: the grouping, the demonstrations, the episodes.
+
+    Works on a recording of ``imitlang run`` (merged from the processes), of
+    one role, or of ``imitlang group --record``; it needs nothing but the
+    file (Rerun's own reader, :class:`rerun.chunk.RrdReader`).
+
+    Raises
+    ------
+    ValueError
+        The file is missing or is not a Rerun recording (one line naming it).
+    """
+    from rerun.chunk import RrdReader
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    try:
+        chunks = list(RrdReader(str(path)).stream())
+    except Exception as exc:  # noqa: BLE001 - whatever the reader says, in one line
+        raise ValueError(f"{path} is not a Rerun recording ({str(exc).splitlines()[0][:200]})") from None
+    steps: dict[int, np.ndarray] = {}
+    tension: dict[int, list] = {}
+    mass: dict[int, list] = {}
+    labels = framings = objects = speech = None
+    ids: list = []
+    demos: list = []
+    framed: dict = {}
+    episodes: dict[int, RecordedEpisode] = {}
+
+    def episode(n) -> RecordedEpisode:
+        return episodes.setdefault(int(n), RecordedEpisode(int(n)))
+
+    for chunk in chunks:
+        entity = chunk.entity_path
+        index, data = _columns(chunk.to_record_batch())
+        rows = chunk.num_rows
+        col = {name: column.to_pylist() for name, column in data.items()}
+        idx = {name: index[name].to_pylist() for name in ("grouping_step", "episode", "tick") if name in index}
+        for r in range(rows):
+            step = idx.get("grouping_step", [None] * rows)[r]
+            ep = idx.get("episode", [None] * rows)[r]
+            tick = idx.get("tick", [None] * rows)[r]
+            if entity == "/grouping/memberships" and col["Tensor:data"][r]:
+                tensor = col["Tensor:data"][r][0]
+                steps[step] = np.asarray(tensor["buffer"], dtype=float).reshape(tensor["shape"])
+            elif entity in ("/grouping/tension", "/grouping/mass") and col.get("Scalars:scalars"):
+                (tension if entity.endswith("tension") else mass)[step] = col["Scalars:scalars"][r]
+            elif entity == "/grouping/tasks":
+                labels = np.asarray(col["labels"][r], dtype=int)
+                framings = list(col["framings"][r])
+            elif entity == "/demonstrations/paths":
+                demos = [np.asarray(s, dtype=float) for s in col["LineStrips2D:strips"][r]]
+                ids = list(col["LineStrips2D:labels"][r])
+            elif entity == "/demonstrations/objects":
+                objects = np.asarray(col["Points2D:positions"][r], dtype=float)
+            elif entity == "/speech/demonstration_vectors" and col["Tensor:data"][r]:
+                tensor = col["Tensor:data"][r][0]
+                speech = np.asarray(tensor["buffer"], dtype=float).reshape(tensor["shape"])
+            elif entity.startswith("/grouping/framing_") and entity.endswith("/demos") \
+                    and col.get("LineStrips2D:strips") and col["LineStrips2D:strips"][r]:
+                framed[entity.split("/")[2][len("framing_"):]] = [np.asarray(s, float)
+                                                                  for s in col["LineStrips2D:strips"][r]]
+                if not ids and col.get("LineStrips2D:labels"):
+                    ids = list(col["LineStrips2D:labels"][r])
+            elif ep is None:
+                continue
+            elif entity.startswith("/episodes/") and entity.endswith("/path"):
+                episode(ep).path = np.asarray(col["LineStrips2D:strips"][r][0], dtype=float)
+            elif entity.startswith("/episodes/") and entity.endswith("/score"):
+                episode(ep).score = {k: _first(v[r]) for k, v in col.items()}
+            elif entity == "/reproduction/selected":
+                episode(ep).selected_task = int(_first(col["task"][r]))
+                episode(ep).framing = str(_first(col["framing"][r]))
+            elif entity == "/reproduction/neighbours":
+                episode(ep).neighbours[int(tick)] = np.asarray(col["Points2D:positions"][r], dtype=float)
+            elif entity == "/reproduction/object" and col["Points2D:positions"][r]:
+                episode(ep).object_position = np.asarray(col["Points2D:positions"][r][0], dtype=float)
+            elif entity == "/reproduction/ideal_shape" and col["LineStrips2D:strips"][r]:
+                episode(ep).ideal_shape = np.asarray(col["LineStrips2D:strips"][r][0], dtype=float)
+    if not steps and not episodes and not demos:
+        raise ValueError(f"{path} holds no grouping, demonstrations or episodes of imitlang")
+    order = sorted(steps)
+    n_candidates = steps[order[0]].shape[1] if order else 0
+    return RecordedRun(
+        memberships=np.stack([steps[s] for s in order]) if order else np.zeros((0, 0, 0)),
+        tension=np.array([tension.get(s, [np.nan] * n_candidates) for s in order], dtype=float),
+        mass=np.array([mass.get(s, [np.nan] * n_candidates) for s in order], dtype=float),
+        labels=labels, framings=framings, demonstration_ids=ids, demonstrations=demos, objects=objects,
+        speech=speech, framed=framed, episodes=[episodes[k] for k in sorted(episodes)])

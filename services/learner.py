@@ -259,7 +259,8 @@ class LearnerService:
             lines += ["", "**Task regions shared, channel by channel**", ""] + [
                 f"- {channel}: " + " | ".join("tasks " + ", ".join(map(str, group)) for group in groups)
                 for channel, groups in shared.items()]
-        self.recorder.grouping_result("\n".join(lines), states[-1] if states else 0)
+        self.recorder.grouping_result("\n".join(lines), states[-1] if states else 0, result.labels,
+                                      [t.framing for t in self.tasks])
         self.bus.state = "ready"
         log(ROLE, f"found {result.n_tasks} tasks after {len(states)} grouping states")
         return LearnResult(n_tasks=result.n_tasks, labels=[int(v) for v in result.labels],
@@ -337,7 +338,7 @@ class LearnerService:
                     + "\n".join(f"- log R of task {t}: {s:.1f}" for t, s in enumerate(scores)))
             everything = np.arange(len(self.policy.inputs))
             self.recorder.selection(state.episode, state.step, text,
-                                    self.policy.in_scene(everything, np.array(state.object_position)))
+                                    self.policy.in_scene(everything, np.array(state.object_position)), task, framing)
         prediction = self.policy.step(hand, np.array(state.velocity), np.array(state.object_position))
         command = RobotCommand(episode=state.episode, attempt=state.attempt, tick=state.tick,
                                displacement=prediction.displacement.tolist(),

@@ -136,6 +136,12 @@ def test_group_writes_its_json_and_its_recording(tmp_path, capsys):
             steps.update(batch.column(batch.schema.names.index("grouping_step")).to_pylist())
     assert steps == set(range(51))
     assert "3 tasks found" in capsys.readouterr().out
+    from imitlang.recording import load
+
+    loaded = load(rrd)  # the same, read back as data
+    assert loaded.memberships.shape == (51, len(paths), len(paths))
+    assert loaded.labels.tolist() == result["labels"] and loaded.framings == result["framings"]
+    assert loaded.episodes == []
 
 
 @pytest.mark.parametrize("takes", [4, pytest.param(10, marks=pytest.mark.slow)])

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 
@@ -123,3 +124,16 @@ def test_group_colours_change_with_the_grouping_step(tmp_path):
             static_colours = True
     assert not static_colours
     assert len(temporal) == 2 and temporal[0] != temporal[1]
+
+
+def test_load_refuses_what_is_not_a_recording_in_one_line(tmp_path):
+    from imitlang.cli import main
+    from imitlang.recording import load
+
+    bad = tmp_path / "notes.rrd"
+    bad.write_text("not a recording")
+    with pytest.raises(ValueError, match="notes.rrd is not a Rerun recording"):
+        load(bad)
+    with pytest.raises(ValueError, match="no such file"):
+        load(tmp_path / "missing.rrd")
+    assert main(["inspect", str(bad)]) == 2

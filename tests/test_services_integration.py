@@ -194,3 +194,46 @@ def test_malformed_input_is_reported_and_the_learner_keeps_serving(tmp_path):
                 p.wait(10)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_the_recording_read_back_holds_what_the_results_say(run):
+    """imitlang.recording.load on the merged recording alone gives the run's labels, framings and episodes."""
+    from imitlang.recording import load
+
+    out, run_id, code, _, output = run
+    assert code == 0, output[-3000:]
+    record = json.loads((out / f"{run_id}.json").read_text())
+    loaded = load(out / f"{run_id}.rrd")
+    assert loaded.labels.tolist() == record["labels"]
+    assert len(loaded.framings) == record["tasks_found"]
+    for task in record["tasks"]:
+        assert loaded.framings[task["found_task"]] == task["framing"]
+    assert loaded.memberships.shape[0] == 51 and abs(loaded.certainty()[-1] - record["certain_fraction"]) < 1e-3
+    assert [e.episode for e in loaded.episodes] == [e["episode"] for e in record["episodes"]]
+    for got, want in zip(loaded.episodes, record["episodes"]):
+        assert len(got.path) - 1 == want["ticks"]
+        assert got.score["success"] == want["success"] and got.score["selected_task"] == want["selected_task"]
+        assert got.framing == want["framing"]
+        assert sorted(got.neighbours) == list(range(want["ticks"]))
+        assert got.object_position is not None and got.ideal_shape is not None
+    assert loaded.speech.shape == (20, 3) and len(loaded.demonstrations) == 20
+
+
+def test_inspect_and_report_from_the_recording(run, tmp_path):
+    out, run_id, code, _, output = run
+    assert code == 0, output[-3000:]
+    rrd = out / f"{run_id}.rrd"
+    summary_json = tmp_path / "summary.json"
+    done = subprocess.run([sys.executable, "-m", "imitlang", "inspect", str(rrd), "--json", str(summary_json)],
+                          env=ENV, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "5 tasks found" in done.stdout and "reproduced: 100.0% of 5 episodes" in done.stdout
+    assert json.loads(summary_json.read_text())["tasks_found"] == 5
+    report = tmp_path / "report"
+    done = subprocess.run([sys.executable, "-m", "imitlang", "report", str(rrd), str(rrd), "--out", str(report)],
+                          env=ENV, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    for name in ("memberships.png", "tasks.png", "reproductions.png", "local_data.png"):
+        data = (report / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+        assert f"]({name})" in (report / "report.md").read_text()

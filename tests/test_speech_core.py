@@ -309,3 +309,17 @@ def test_the_compiled_dtw_is_librosa_s():
         x = rng.normal(size=(int(rng.integers(1, 40)), 5))
         y = rng.normal(size=(int(rng.integers(1, 40)), 5))
         assert dtw_distance(x, y) == pytest.approx(dtw_distance(x, y, compiled=False), rel=1e-12, abs=1e-12)
+
+
+def test_band_powers_are_librosas_melspectrogram_exactly():
+    """The cached filter bank gives what librosa.feature.melspectrogram gives, bit for bit."""
+    import librosa
+
+    from imitlang.speech.mfcc import COMMON_RATE, FMAX, band_powers
+
+    rng = np.random.default_rng(3)
+    for rate, n_mels in [(8000, 24), (22050, 40), (16000, 24)]:
+        wave = rng.normal(size=rate // 2).astype(np.float32)
+        power, mel = band_powers(wave, rate, n_mels)
+        expected = librosa.feature.melspectrogram(S=power, sr=COMMON_RATE, n_mels=n_mels, fmin=20.0, fmax=FMAX)
+        np.testing.assert_array_equal(mel, expected)

@@ -39,6 +39,8 @@ References
    subtraction. IEEE Transactions on ASSP 27(2).
 """
 
+import functools
+
 import numpy as np
 
 COMMON_RATE = 16000
@@ -149,9 +151,20 @@ def band_powers(wave, sample_rate, n_mels=N_MELS):
     import librosa
 
     power = np.abs(librosa.stft(w, n_fft=N_FFT, hop_length=HOP, center=False)) ** 2
-    mel = librosa.feature.melspectrogram(S=power, sr=COMMON_RATE, n_mels=int(n_mels),
-                                         fmin=20.0, fmax=FMAX)
+    # librosa.feature.melspectrogram(S=power, ...) computes exactly this, building the filter bank anew each call
+    mel = np.einsum("...ft,mf->...mt", power, mel_filters(int(n_mels)), optimize=True)
     return power, mel
+
+
+@functools.lru_cache(maxsize=8)
+def mel_filters(n_mels: int) -> np.ndarray:
+    """The mel filter bank over 20 Hz-:data:`FMAX` at :data:`COMMON_RATE`, shape (n_mels, N_FFT // 2 + 1),
+    read-only (built once per ``n_mels``: it is the same for every wave)."""
+    import librosa
+
+    filters = librosa.filters.mel(sr=COMMON_RATE, n_fft=N_FFT, n_mels=n_mels, fmin=20.0, fmax=FMAX)
+    filters.setflags(write=False)
+    return filters
 
 
 def _trimmed_frames(power, top_db):
