@@ -429,11 +429,18 @@ def load(path: str | Path) -> RecordedRun:
     def episode(n) -> RecordedEpisode:
         return episodes.setdefault(int(n), RecordedEpisode(int(n)))
 
+    wanted = ("/grouping/memberships", "/grouping/tension", "/grouping/mass", "/grouping/tasks",
+              "/demonstrations/paths", "/demonstrations/objects", "/speech/demonstration_vectors",
+              "/reproduction/selected", "/reproduction/neighbours", "/reproduction/object", "/reproduction/ideal_shape")
     for chunk in chunks:
         entity = chunk.entity_path
+        if not (entity in wanted or entity.startswith("/episodes/")
+                or (entity.startswith("/grouping/framing_") and entity.endswith("/demos"))):
+            continue  # what only the viewer needs: the growing paths, arrows, texts, sounds
         index, data = _columns(chunk.to_record_batch())
         rows = chunk.num_rows
-        col = {name: column.to_pylist() for name, column in data.items()}
+        col = {name: column.to_pylist() for name, column in data.items()
+               if not name.endswith((":colors", ":radii", ":value_range", ":media_type"))}
         idx = {name: index[name].to_pylist() for name in ("grouping_step", "episode", "tick") if name in index}
         for r in range(rows):
             step = idx.get("grouping_step", [None] * rows)[r]

@@ -27,6 +27,7 @@ __all__ = ["summary", "format_summary", "write_report", "MEMBERSHIP_STEPS"]
 
 #: Grouping steps whose membership matrix is drawn (the last step is always added).
 MEMBERSHIP_STEPS = (0, 5, 20)
+DPI = 80
 
 
 def summary(run: RecordedRun) -> dict:
@@ -69,6 +70,16 @@ def format_summary(name: str, s: dict) -> str:
     return "\n".join(lines)
 
 
+def _subplots(n_rows: int, n_cols: int, figsize, squeeze: bool = False):
+    """A figure and its axes, drawn with Agg and without pyplot (no global state, a faster import)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(n_rows, n_cols, squeeze=squeeze)
+
+
 def _colours(n: int):
     import matplotlib
 
@@ -76,10 +87,8 @@ def _colours(n: int):
 
 
 def plot_memberships(runs: Sequence[tuple[str, RecordedRun]], path: Path) -> None:
-    import matplotlib.pyplot as plt
-
     n_cols = len(MEMBERSHIP_STEPS) + 2
-    fig, axes = plt.subplots(len(runs), n_cols, figsize=(2.3 * n_cols, 2.4 * len(runs)), squeeze=False)
+    fig, axes = _subplots(len(runs), n_cols, figsize=(2.3 * n_cols, 2.4 * len(runs)), squeeze=False)
     for row, (name, run) in zip(axes, runs):
         last = len(run.memberships) - 1
         for ax, step in zip(row, [s for s in MEMBERSHIP_STEPS if s < last] + [last]):
@@ -87,7 +96,8 @@ def plot_memberships(runs: Sequence[tuple[str, RecordedRun]], path: Path) -> Non
             ax.set_title(f"{name}: step {step}", fontsize=8)
             ax.set_xlabel("candidate task", fontsize=7)
             ax.set_ylabel("demonstration", fontsize=7)
-            ax.tick_params(labelsize=6)
+            ax.set_xticks([])
+            ax.set_yticks([])
         for ax in row[len([s for s in MEMBERSHIP_STEPS if s < last]) + 1:-1]:
             ax.axis("off")
         ax = row[-1]
@@ -96,65 +106,71 @@ def plot_memberships(runs: Sequence[tuple[str, RecordedRun]], path: Path) -> Non
         ax.set_title(f"{name}: certainty", fontsize=8)
         ax.set_xlabel("grouping step", fontsize=7)
         ax.tick_params(labelsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.88, wspace=0.35, hspace=0.55)
+    fig.savefig(path, dpi=DPI)
+
+
+def _thinned(path: np.ndarray, at_most: int = 200) -> np.ndarray:
+    """At most ``at_most`` points of a path, evenly spaced (drawing thousands adds nothing visible)."""
+    return path if len(path) <= at_most else path[np.linspace(0, len(path) - 1, at_most).round().astype(int)]
 
 
 def plot_tasks(runs: Sequence[tuple[str, RecordedRun]], path: Path) -> None:
-    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
 
     n_cols = max((len(r.framings or []) for _, r in runs), default=1) or 1
-    fig, axes = plt.subplots(len(runs), n_cols, figsize=(2.6 * n_cols, 2.6 * len(runs)), squeeze=False)
+    fig, axes = _subplots(len(runs), n_cols, figsize=(2.6 * n_cols, 2.6 * len(runs)), squeeze=False)
     for row, (name, run) in zip(axes, runs):
         colours = _colours(len(run.framings or []))
         for t, ax in enumerate(row):
             if run.framings is None or t >= len(run.framings) or run.framings[t] not in run.framed:
                 ax.axis("off")
                 continue
-            paths = run.framed[run.framings[t]]
-            for i, p in enumerate(paths):
-                member = run.labels[i] == t
-                ax.plot(p[:, 0], p[:, 1], color=colours[t] if member else (0.85, 0.85, 0.85),
-                        lw=1.2 if member else 0.5, zorder=2 if member else 1)
+            paths = [_thinned(p) for p in run.framed[run.framings[t]]]
+            members = run.labels == t
+            ax.add_collection(LineCollection([p for p, m in zip(paths, members) if not m], colors=[(0.85,) * 3],
+                                             linewidths=0.5, zorder=1))
+            ax.add_collection(LineCollection([p for p, m in zip(paths, members) if m], colors=[colours[t]],
+                                             linewidths=1.2, zorder=2))
+            ax.autoscale_view()
             ax.set_title(f"{name}: task {t} ({run.framings[t]})", fontsize=8)
             ax.set_aspect("equal", adjustable="datalim")
             ax.tick_params(labelsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.88, wspace=0.35, hspace=0.55)
+    fig.savefig(path, dpi=DPI)
 
 
-def plot_reproductions(runs: Sequence[tuple[str, RecordedRun]], path: Path, at_most: int = 20) -> None:
-    import matplotlib.pyplot as plt
-
-    n_cols = max(min(len(r.episodes), at_most) for _, r in runs) or 1
-    fig, axes = plt.subplots(len(runs), n_cols, figsize=(1.9 * n_cols, 2.0 * len(runs)), squeeze=False)
-    for row, (name, run) in zip(axes, runs):
-        for ax, e in zip(row, run.episodes[:at_most]):
+def plot_reproductions(runs: Sequence[tuple[str, RecordedRun]], path: Path, at_most: int = 20,
+                       per_row: int = 5) -> None:
+    blocks = [max(-(-min(len(r.episodes), at_most) // per_row), 1) for _, r in runs]
+    fig, axes = _subplots(sum(blocks), per_row, figsize=(1.9 * per_row, 2.0 * sum(blocks)), squeeze=False)
+    first = 0
+    for (name, run), n_rows in zip(runs, blocks):
+        cells = axes[first:first + n_rows].ravel()
+        first += n_rows
+        for ax, e in zip(cells, run.episodes[:at_most]):
             if e.ideal_shape is not None:
-                ax.plot(e.ideal_shape[:, 0], e.ideal_shape[:, 1], color=(0.7, 0.7, 0.7), lw=2)
+                ax.plot(e.ideal_shape[:, 0], e.ideal_shape[:, 1], color=(0.75, 0.75, 0.75), lw=3)
             if e.path is not None:
                 ax.plot(e.path[:, 0], e.path[:, 1], color=(0.1, 0.6, 0.1), lw=0.9)
             if e.object_position is not None:
                 ax.plot(*e.object_position, "o", color=(0.15, 0.15, 0.8), ms=5)
             ok = e.score.get("success")
-            ax.set_title(f"{name} ep {e.episode}" + ("" if ok is None else (" ok" if ok else " failed")), fontsize=7,
+            task = e.score.get("task")
+            ax.set_title(f"{name} ep {e.episode}" + ("" if task is None else f" ({task})")
+                         + ("" if ok is None else (" ok" if ok else " failed")), fontsize=7,
                          color="black" if ok in (None, True) else "red")
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_xticks([])
             ax.set_yticks([])
-        for ax in row[len(run.episodes[:at_most]):]:
+        for ax in cells[len(run.episodes[:at_most]):]:
             ax.axis("off")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.94, wspace=0.1, hspace=0.3)
+    fig.savefig(path, dpi=DPI)
 
 
 def plot_local_data(runs: Sequence[tuple[str, RecordedRun]], path: Path, n_ticks: int = 4) -> None:
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(runs), n_ticks, figsize=(2.4 * n_ticks, 2.4 * len(runs)), squeeze=False)
+    fig, axes = _subplots(len(runs), n_ticks, figsize=(2.4 * n_ticks, 2.4 * len(runs)), squeeze=False)
     for row, (name, run) in zip(axes, runs):
         shown = next((e for e in run.episodes if e.neighbours and e.path is not None), None)
         if shown is None:
@@ -173,16 +189,12 @@ def plot_local_data(runs: Sequence[tuple[str, RecordedRun]], path: Path, n_ticks
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_xticks([])
             ax.set_yticks([])
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.88, wspace=0.35, hspace=0.55)
+    fig.savefig(path, dpi=DPI)
 
 
 def write_report(runs: Sequence[tuple[str, RecordedRun]], out: str | Path) -> list[Path]:
     """The four figures and ``report.md`` (results table and figures) in ``out``; returns the paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figures = {"memberships.png": plot_memberships, "tasks.png": plot_tasks,
