@@ -32,7 +32,8 @@ os.environ.setdefault("RERUN_ANALYTICS", "off")
 import rerun as rr  # noqa: E402
 import rerun.blueprint as rrb  # noqa: E402
 
-__all__ = ["APP_ID", "Recorder", "blueprint", "episode_timeline", "palette", "save_blueprint", "load", "RecordedRun",
+__all__ = ["APP_ID", "Recorder", "blueprint", "episode_timeline", "palette", "save_blueprint", "send_blueprint", "load",
+           "RecordedRun",
            "RecordedEpisode"]
 
 APP_ID = "imitlang"
@@ -89,6 +90,15 @@ def blueprint(framings: Sequence[str] = ("absolute", "object")) -> rrb.Blueprint
                          rrb.TimePanel(timeline="grouping_step"), collapse_panels=False)
 
 
+def send_blueprint(viewer: str, run_id: str, framings: Sequence[str] = ("absolute", "object")) -> None:
+    """Send the default blueprint of a run to the viewer at ``viewer`` (for a run streamed live)."""
+    stream = rr.RecordingStream(APP_ID, recording_id=run_id)
+    stream.connect_grpc(viewer)
+    stream.send_blueprint(blueprint(framings))
+    stream.flush()
+    stream.disconnect()
+
+
 def save_blueprint(path: str | Path, run_id: str, framings: Sequence[str] = ("absolute", "object")) -> Path:
     """Write an .rrd holding only the run's default blueprint (for the merge)."""
     rec = rr.RecordingStream(APP_ID, recording_id=run_id)
@@ -107,21 +117,31 @@ class Recorder:
         Used as the Rerun ``recording_id``, the same in every process.
     path : str or Path or None
         The ``.rrd`` this process writes; None records nothing (every method
-        is then a no-op).
+        is then a no-op) unless ``viewer`` is given.
     blueprint_framings : sequence of str, optional
         Store the default blueprint (:func:`blueprint`) with these framings in
         the file, for a recording that is not merged with others.
+    viewer : str, optional
+        Also stream everything, as it is logged, to the Rerun viewer (or
+        gRPC server) at this URL, e.g. ``rerun+http://127.0.0.1:9876/proxy``.
     """
 
-    def __init__(self, run_id: str, path: str | Path | None, blueprint_framings: Sequence[str] | None = None) -> None:
-        self.enabled = path is not None
+    def __init__(self, run_id: str, path: str | Path | None, blueprint_framings: Sequence[str] | None = None,
+                 viewer: str | None = None) -> None:
+        self.enabled = path is not None or viewer is not None
         self._framings: list = []
         self._n_strips: dict[str, int] = {}
         if not self.enabled:
             return
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream(APP_ID, recording_id=run_id)
-        self.rec.save(str(path), default_blueprint=None if blueprint_framings is None else blueprint(blueprint_framings))
+        default = None if blueprint_framings is None else blueprint(blueprint_framings)
+        sinks = []
+        if viewer is not None:
+            sinks.append(rr.GrpcSink(viewer))
+        if path is not None:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(path)))
+        self.rec.set_sinks(*sinks, default_blueprint=default)
 
     # -- time -----------------------------------------------------------
     def _grouping_time(self, step: int) -> None:

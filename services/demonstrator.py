@@ -281,7 +281,7 @@ def _write(path: str | None, record: dict) -> None:
 def serve(args) -> int:
     """Run the demonstrator: the whole experiment of one seed; returns the exit code."""
     os.environ.setdefault("RERUN_ANALYTICS", "off")
-    recorder = Recorder(args.run_id, args.record)
+    recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     code = 0
     with Service(ROLE, args.run_id, args.connect, 30000, args.auth) as bus:
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")

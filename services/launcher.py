@@ -16,7 +16,8 @@ again with the same options (the learner takes up its data folder). When
 the demonstrator ends, the others get ``control`` stop; anything still
 running after the timeouts is killed with its group. The per-process
 recordings (one per life of a process) are merged with a default blueprint
-into ``DIR/<run-id>.rrd`` (``rerun rrd merge``) and the demonstrator leaves
+into ``DIR/<run-id>.rrd`` (``rerun rrd merge``); with ``--viewer`` every
+process also streams live to a Rerun viewer. The demonstrator leaves
 ``DIR/<run-id>.json``; ``DIR/<run-id>.data/learner`` keeps what the
 learner was taught and learned, and the run's credentials are deleted when
 it ends. Relative paths are the caller's.
@@ -61,14 +62,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_for_port(port: int, timeout: float) -> None:
+def wait_for_port(port: int, timeout: float, what: str = "router") -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         with socket.socket() as s:
             if s.connect_ex(("127.0.0.1", port)) == 0:
                 return
         time.sleep(0.05)
-    raise TimeoutError(f"router not listening on port {port} after {timeout} s")
+    raise TimeoutError(f"{what} not listening on port {port} after {timeout} s")
 
 
 def rerun_cli() -> str:
@@ -204,6 +205,21 @@ class Supervisor:
                 pass
 
 
+def live_viewer(viewer: str | None, env: dict) -> str | None:
+    """The URL to stream to: ``viewer`` itself, or a Rerun viewer started now for ``"spawn"``.
+
+    A spawned viewer is the user's: it is not in the run's process group and
+    stays open after the run, for looking at what it received.
+    """
+    if viewer is None or viewer != "spawn":
+        return viewer
+    port = free_port()
+    subprocess.Popen([rerun_cli(), "--port", str(port), "--bind", "127.0.0.1"], env=env, start_new_session=True,
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wait_for_port(port, 30.0, "the Rerun viewer")
+    return f"rerun+http://127.0.0.1:{port}/proxy"
+
+
 def serve(args) -> int:
     """Run the distributed experiment; returns the exit code.
 
@@ -247,6 +263,13 @@ def serve(args) -> int:
         print(f"[launcher] run {run_id}: router on {endpoint}", flush=True)
         common = ["--connect", endpoint, "--run", run_id, "--lifetime", str(timeout + 30), "--auth", str(auth),
                   "--grace", str(args.grace)]
+        viewer = live_viewer(args.viewer, env)
+        if viewer is not None:
+            from imitlang.recording import send_blueprint
+
+            send_blueprint(viewer, run_id, framings_for(args))
+            common += ["--viewer", viewer]
+            print(f"[launcher] streaming live to the Rerun viewer at {viewer}", flush=True)
         runner.spawn("learner", [*common, "--data-dir", str(data_dir / "learner")])
         runner.spawn("robot", common)
         runner.spawn("demonstrator", [*common, "--json", str(results), *_experiment_argv(args)])

@@ -352,7 +352,7 @@ class LearnerService:
 
 def serve(args) -> int:
     """Run the learner role until stopped; returns the exit code."""
-    recorder = Recorder(args.run_id, args.record)
+    recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     deadline = time.monotonic() + args.lifetime
     with Service(ROLE, args.run_id, args.connect, -1, args.auth) as bus:
         service = LearnerService(bus, recorder, TeachingStore(args.data_dir))

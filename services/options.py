@@ -28,6 +28,8 @@ def add_role_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", default=DEFAULT_ENDPOINT, help="router endpoint (default %(default)s)")
     parser.add_argument("--run", dest="run_id", required=True, help="run id: keys live under imitlang/<run>/")
     parser.add_argument("--record", default=None, help="write this process's Rerun recording to this .rrd")
+    parser.add_argument("--viewer", default=None, metavar="URL",
+                        help="also stream the logging live to the Rerun viewer at URL (rerun+http://HOST:PORT/proxy)")
     parser.add_argument("--lifetime", type=float, default=900.0,
                         help="give up and exit after this many seconds (default %(default)s)")
     parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
@@ -102,3 +104,6 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress lines from the roles")
     parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
                         help="seconds a role may be missing before the run counts it as gone (default %(default)s)")
+    parser.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
+                        help="stream every process live to a Rerun viewer: a new one, or the one at URL "
+                             "(rerun+http://HOST:PORT/proxy); the .rrd files are written as well")

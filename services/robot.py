@@ -143,7 +143,7 @@ class RobotService:
 
 def serve(args) -> int:
     """Run the robot role until stopped; returns the exit code."""
-    recorder = Recorder(args.run_id, args.record)
+    recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     deadline = time.monotonic() + args.lifetime
     with Service(ROLE, args.run_id, args.connect, -1, args.auth) as bus:
         service = RobotService(bus, recorder, args.resend, args.give_up, args.grace)

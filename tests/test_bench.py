@@ -14,6 +14,7 @@ KEYS = {"grouping_paper2010_ms", "grouping_scaling", "grouping_exponent", "ilogm
         "speech_encode_ms", "evaluate_seed_s", "run_seed0_s"}
 
 
+@pytest.mark.slow
 def test_local_data_sets_leave_the_demonstration_out():
     from imitlang.bench import _learned_paper2010, local_data_sets
 
