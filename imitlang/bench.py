@@ -11,6 +11,9 @@ they come with the ``bench`` and ``dev`` extras.
 - ``grouping_scaling``: the same with paper2010's tasks and D / 5
   demonstrations each, ``{"demos", "ms", "ari"}`` per D, and
   ``grouping_exponent``, the slope of log time against log D;
+- ``incremental_add_ms`` against ``grouping_ms``: one arrival after 100
+  demonstrations (:func:`imitlang.grouping.regroup`) against grouping the
+  101 from scratch;
 - ``ilogmr_tick_ms``: one ILO-GMR control step at states of the
   demonstrations (N nearest samples, EM for M Gaussians, GMR);
 - ``local_fit_ms``, ``local_fit_vs_gmr_speedup`` and
@@ -105,6 +108,26 @@ def bench_grouping(scaling: tuple[int, ...], repeat: int, progress) -> dict:
         progress(f"grouping {len(demos)} demonstrations: {ms:.0f} ms, ARI {ari:.3f}")
     slope = float(np.polyfit(np.log([r["demos"] for r in rows]), np.log([r["ms"] for r in rows]), 1)[0])
     return {"grouping_paper2010_ms": paper, "grouping_scaling": rows, "grouping_exponent": slope}
+
+
+def bench_incremental(n_held: int = 100) -> dict:
+    """One arrival after ``n_held`` demonstrations (paper2010's tasks): :func:`imitlang.grouping.regroup`
+    from the grouping of those held, against grouping all of them from scratch."""
+    from .grouping import group, regroup
+    from .learner import learner_config
+
+    config = learner_config("default").grouping
+    demos, _ = _demonstrations(_paper2010(n_held // 5 + 1))
+    held = demos[:n_held + 1]
+    previous = group(held[:-1], config, np.random.default_rng(0))
+    t = time.perf_counter()
+    regroup(held, previous, config, np.random.default_rng(1))
+    add = time.perf_counter() - t
+    t = time.perf_counter()
+    group(held, config, np.random.default_rng(0))
+    batch = time.perf_counter() - t
+    return {"incremental_add_ms": 1e3 * add, "grouping_ms": 1e3 * batch, "incremental_held": n_held,
+            "incremental_vs_grouping": add / batch}
 
 
 def _learned_paper2010():
@@ -263,6 +286,9 @@ def print_table(r: dict, out=sys.stdout) -> None:
         *[(f"grouping {s['demos']} demos", f"{s['ms']:.0f} ms, ARI {s['ari']:.3f}",
            "<= 5 s, ARI >= 0.98" if s["demos"] == 400 else "") for s in r["grouping_scaling"]],
         ("grouping exponent (log time / log D)", f"{r['grouping_exponent']:.2f}", ""),
+        (f"incremental: one arrival after {r['incremental_held']}", f"{r['incremental_add_ms']:.0f} ms", ""),
+        (f"  grouping all {r['incremental_held'] + 1} from scratch", f"{r['grouping_ms']:.0f} ms", ""),
+        ("  ratio", f"{r['incremental_vs_grouping']:.3f}", "<= 0.1"),
         ("ILO-GMR tick", f"{r['ilogmr_tick_ms']:.3f} ms", "<= 0.2 ms"),
         (f"local fit + GMR, ours (median of {r['local_fit_sets']})", f"{r['local_fit_ms']:.3f} ms", ""),
         ("local fit + GMR, gmr (peer)", f"{r['local_fit_gmr_ms']:.3f} ms", ""),
@@ -316,6 +342,8 @@ def run_bench(repeat: int = 20, seed: int = 0, quick: bool = False, json_path: s
     progress("grouping")
     results.update(bench_grouping(QUICK_SCALING_DEMOS if quick else SCALING_DEMOS, 3 if quick else repeat // 4 or 1,
                                   progress))
+    progress("incremental grouping: one arrival after 100")
+    results.update(bench_incremental())
     learner = _learned_paper2010()
     progress("ILO-GMR and the local fits")
     results.update(bench_ilogmr(learner, rng, 50 if quick else 10 * repeat))

@@ -32,7 +32,7 @@ def _evaluate_one(job: tuple) -> dict:
     from .experiment import run_seed
 
     scenario, config, hearing = experiment_setup(args, seed)
-    record = run_seed(scenario, seed, config, hearing, method=args.method)
+    record = run_seed(scenario, seed, config, hearing, method=args.method, incremental=args.incremental)
     record["trigger_words"] = scenario.trigger_words
     record["speech_source"] = hearing.description()
     return record
@@ -71,7 +71,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     note = ORACLE_NOTE if args.speech == "oracle" else json.dumps(speech.get("source", speech))
     summary = print_results(records, note)
     if args.json:
-        out = {"scenario": scenario.name, "variant": config.name, "method": args.method, "speech": speech,
+        out = {"scenario": scenario.name, "variant": config.name, "method": args.method,
+               "incremental": args.incremental, "speech": speech,
                "seeds": records, "summary": summary}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
@@ -261,6 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", default=None, help="write the results here")
     ev.add_argument("--method", default="grouping", choices=METHODS,
                     help="the paper's grouping, or a baseline given the true number of tasks")
+    ev.add_argument("--incremental", action="store_true",
+                    help="the demonstrations arrive one at a time, in a random order, and the learner regroups "
+                         "after each (default: all at once)")
     ev.set_defaults(func=cmd_evaluate)
 
     sw = sub.add_parser("sweep", help="evaluate over random task sets: tasks x demonstrations x noise x seeds")

@@ -69,6 +69,7 @@ class Demonstration:
     hand: np.ndarray = field(init=False, repr=False)
     velocity: np.ndarray = field(init=False, repr=False)
     outputs: np.ndarray = field(init=False, repr=False)
+    _trees: dict = field(init=False, repr=False, compare=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         positions = np.asarray(self.positions, dtype=float)
@@ -103,3 +104,13 @@ class Demonstration:
     def task_space(self, framing: Framing, velocity_weight: float) -> np.ndarray:
         """Samples in the task space of ``framing``, shape (n_samples, n_dims)."""
         return task_space(framing, self.hand, self.velocity, self.object_position, velocity_weight)
+
+    def task_space_tree(self, framing: Framing, velocity_weight: float):
+        """A KD-tree (:class:`scipy.spatial.cKDTree`) of :meth:`task_space`, built once per framing and
+        weight: every regrouping after an arrival asks the demonstrations held for their nearest samples again."""
+        key = (framing.name, float(velocity_weight))
+        if key not in self._trees:
+            from scipy.spatial import cKDTree
+
+            self._trees[key] = cKDTree(self.task_space(framing, velocity_weight))
+        return self._trees[key]

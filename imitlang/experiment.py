@@ -20,7 +20,7 @@ from .learner import Learner, LearnerConfig
 from .robot import SimulatedRobot
 from .scenario import Scenario
 from .scoring import IdealShape, majority_labels, score_episode, seed_record
-from .seeds import SeedStreams
+from .seeds import SeedStreams, episode_rng
 
 __all__ = ["run_seed"]
 
@@ -32,6 +32,7 @@ def run_seed(
     hearing: Hearing,
     observer: Callable[[GroupingState], None] | None = None,
     method: str = "grouping",
+    incremental: bool = False,
 ) -> dict:
     """The whole experiment for one seed; returns its results record (``docs/results.md``).
 
@@ -46,14 +47,21 @@ def run_seed(
     method : str
         How the learner groups: the paper's grouping, or a baseline of
         :mod:`imitlang.baselines` (given the scenario's number of tasks).
+    incremental : bool
+        The demonstrations arrive one at a time, in an order drawn for the
+        seed (``episode_rng(seed, "arrival", 0)``), and the learner regroups
+        after each (II-C, incremental grouping); batch by default.
     """
     streams = SeedStreams.from_seed(seed)
     demos, plan = make_demonstrations(scenario, hearing, streams)
+    if incremental:
+        order = episode_rng(seed, "arrival", 0).permutation(len(demos))
+        demos, plan = [demos[i] for i in order], [plan[i] for i in order]
     truth = [t.name for t in plan]
     learner = Learner(config, streams.learner, seed)
     for d in demos:
         learner.add_demonstration(d)
-    result = learner.learn(observer, method, n_tasks=len(scenario.tasks))
+    result = learner.learn(observer, method, n_tasks=len(scenario.tasks), incremental=incremental)
     found_as = majority_labels(result.labels, truth, result.n_tasks)
 
     episodes = []

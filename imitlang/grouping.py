@@ -44,6 +44,10 @@ __all__ = [
     "GroupingResult",
     "policy_differences",
     "initial_memberships",
+    "warm_start",
+    "extend_differences",
+    "regroup",
+    "group_incrementally",
     "floor_and_normalize",
     "weighted_mean_error",
     "policy_weights",
@@ -94,6 +98,11 @@ class GroupingConfig:
         After the last step, unsettled tasks that are closer to each other
         than to any settled task become one task (:func:`join_fragments`;
         False as printed).
+    arrival_steps : int
+        Steps of an incremental regrouping after one arrival
+        (:func:`regroup`), more while a demonstration is undecided: it starts
+        from the memberships already found, and each step's mixing halves
+        what is left of the start's difference from the new fixed point.
     steps, floor, mix : int, float, float
         50 steps, the floor 0.0001 and the 0.5 mixing of II-C. The floor is
         applied at every renormalisation ("as soon as all the values m_it are
@@ -111,6 +120,7 @@ class GroupingConfig:
     steps: int = 50
     floor: float = 1e-4
     mix: float = 0.5
+    arrival_steps: int = 5
 
 
 @dataclass(frozen=True)
@@ -200,20 +210,50 @@ def policy_differences(
         Zero on the diagonal.
     """
     n = len(demonstrations)
-    diff = np.zeros((n, n, len(framings)))
-    compared = [_compare_indices(d.n_samples, compare_points) for d in demonstrations]
-    owner = np.repeat(np.arange(n), [len(i) for i in compared])  # the demonstration of each compared point
-    counts = np.bincount(owner, minlength=n)
-    outputs = np.vstack([d.outputs[i] for d, i in zip(demonstrations, compared)])
+    return _differences(demonstrations, framings, velocity_weight, compare_points, np.arange(n), np.arange(n))
+
+
+def _differences(demonstrations, framings, velocity_weight, compare_points, rows, cols) -> np.ndarray:
+    """``diff[rows][:, cols]`` of :func:`policy_differences`, each entry computed as there, shape
+    (len(rows), len(cols), n_framings)."""
+    compared = [_compare_indices(demonstrations[m].n_samples, compare_points) for m in rows]
+    owner = np.repeat(np.arange(len(rows)), [len(i) for i in compared])  # the row of each compared point
+    counts = np.bincount(owner, minlength=len(rows))
+    outputs = np.vstack([demonstrations[m].outputs[i] for m, i in zip(rows, compared)])
+    diff = np.zeros((len(rows), len(cols), len(framings)))
     for f, framing in enumerate(framings):
-        spaces = [d.task_space(framing, velocity_weight) for d in demonstrations]
-        queries = np.vstack([s[i] for s, i in zip(spaces, compared)])
-        for j, demo in enumerate(demonstrations):
-            _, nearest = cKDTree(spaces[j]).query(queries)
+        queries = np.vstack([demonstrations[m].task_space(framing, velocity_weight)[i] for m, i in zip(rows, compared)])
+        for k, j in enumerate(cols):
+            demo = demonstrations[j]
+            _, nearest = demo.task_space_tree(framing, velocity_weight).query(queries)
             squared = np.sum((outputs - demo.outputs[nearest]) ** 2, axis=1)
-            diff[:, j, f] = np.bincount(owner, weights=squared, minlength=n) / counts
-        diff[np.arange(n), np.arange(n), f] = 0.0
+            diff[:, k, f] = np.bincount(owner, weights=squared, minlength=len(rows)) / counts
+        diff[np.asarray(rows)[:, None] == np.asarray(cols)[None, :], f] = 0.0
     return diff
+
+
+def extend_differences(demonstrations: Sequence[Demonstration], diff: np.ndarray, framings: Sequence[Framing],
+                       velocity_weight: float, compare_points: int = 10) -> np.ndarray:
+    """:func:`policy_differences` of all ``demonstrations`` from those of all but the last (``diff``).
+
+    Only the newcomer's row and column are computed, each entry as
+    :func:`policy_differences` computes it.
+
+    Parameters
+    ----------
+    diff : array, shape (n_demos - 1, n_demos - 1, n_framings)
+
+    Returns
+    -------
+    diff : array, shape (n_demos, n_demos, n_framings)
+    """
+    n = len(demonstrations)
+    out = np.zeros((n, n, len(framings)))
+    out[:n - 1, :n - 1] = diff
+    everyone, newcomer = np.arange(n), np.array([n - 1])
+    out[n - 1:, :] = _differences(demonstrations, framings, velocity_weight, compare_points, newcomer, everyone)
+    out[:, n - 1:] = _differences(demonstrations, framings, velocity_weight, compare_points, everyone, newcomer)
+    return out
 
 
 # --------------------------------------------------------------------- memberships
@@ -251,6 +291,30 @@ def floor_and_normalize(memberships: np.ndarray, floor: float) -> np.ndarray:
 def initial_memberships(n_demos: int, n_candidates: int, floor: float, rng: np.random.Generator) -> np.ndarray:
     """Random memberships, each row summing to 1 (II-C), shape (n_demos, n_candidates)."""
     return floor_and_normalize(rng.uniform(size=(n_demos, n_candidates)), floor)
+
+
+def warm_start(previous: np.ndarray, floor: float, rng: np.random.Generator) -> np.ndarray:
+    """The start of the grouping after one more demonstration arrived (II-C, incremental grouping).
+
+    The demonstrations held keep their memberships, at the floor in a
+    candidate task added for the newcomer; the newcomer's row is drawn as
+    in :func:`initial_memberships`, over every candidate, the new one
+    included.
+
+    Parameters
+    ----------
+    previous : array, shape (n_demos, n_candidates)
+        The memberships after the last grouping.
+
+    Returns
+    -------
+    memberships : array, shape (n_demos + 1, n_candidates + 1)
+    """
+    n, c = previous.shape
+    m = np.full((n + 1, c + 1), floor)
+    m[:n, :c] = previous
+    m[n] = rng.uniform(size=c + 1)
+    return floor_and_normalize(m, floor)
 
 
 def _log_pairwise_update(log_m: np.ndarray, m_old: np.ndarray, factor: np.ndarray) -> np.ndarray:
@@ -572,6 +636,9 @@ def group(
     rng: np.random.Generator,
     observer: Callable[[GroupingState], None] | None = None,
     n_candidates: int | None = None,
+    start: np.ndarray | None = None,
+    differences: np.ndarray | None = None,
+    settle: int | None = None,
 ) -> GroupingResult:
     """Group demonstrations into tasks and find each task's framing (II-C).
 
@@ -585,14 +652,26 @@ def group(
         Called with a :class:`GroupingState` at step 0 and after every step.
     n_candidates : int, optional
         Candidate tasks; as many as demonstrations by default (II-C).
+    start : array, shape (n_demos, n_candidates), optional
+        The initial memberships (:func:`warm_start` for an incremental
+        grouping); drawn from ``rng`` when not given.
+    differences : array, shape (n_demos, n_demos, n_framings), optional
+        The policy differences, when the caller has them
+        (:func:`extend_differences`).
+    settle : int, optional
+        Stop before ``config.steps`` once at least this many steps are done
+        and every demonstration is decided, its highest membership above
+        0.5 (an incremental grouping starts near its end); all the steps when
+        not given, as printed.
     """
     n = len(demonstrations)
     if n < 2:
         raise ValueError(f"grouping needs at least 2 demonstrations, got {n}")
-    n_candidates = n if n_candidates is None else n_candidates
-    diff = policy_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points)
+    n_candidates = (n if n_candidates is None else n_candidates) if start is None else start.shape[1]
+    diff = differences if differences is not None else policy_differences(
+        demonstrations, config.framings, config.velocity_weight, config.compare_points)
     preference = framing_preference(diff, config.preference)
-    m = initial_memberships(n, n_candidates, config.floor, rng)
+    m = initial_memberships(n, n_candidates, config.floor, rng) if start is None else start
     history = [GroupingState(0, m, np.zeros(n_candidates), m.sum(axis=0), preference)]
     if observer is not None:
         observer(history[-1])
@@ -601,6 +680,8 @@ def group(
         history.append(GroupingState(step, m, tension, m.sum(axis=0), preference))
         if observer is not None:
             observer(history[-1])
+        if settle is not None and step >= settle and np.all(m.max(axis=1) > 0.5):
+            break
     columns, labels = tasks_of(m)
     if config.join_fragments:
         columns, labels = join_fragments(m, diff, columns, labels)
@@ -608,3 +689,68 @@ def group(
     # of a joined task, in its own part's column (its most probable one)
     weights = np.stack([np.where(labels == t, m.max(axis=1), m[:, c]) for t, c in enumerate(columns)], axis=1)
     return GroupingResult(m, columns, labels, task_framings(weights, diff, np.arange(len(columns))), diff, history)
+
+
+
+
+def regroup(
+    demonstrations: Sequence[Demonstration],
+    previous: GroupingResult,
+    config: GroupingConfig,
+    rng: np.random.Generator,
+    observer: Callable[[GroupingState], None] | None = None,
+) -> GroupingResult:
+    """The grouping after the last of ``demonstrations`` arrived, from the one before (II-C, incremental).
+
+    The memberships of the demonstrations held start the grouping
+    (:func:`warm_start`: not frozen, every step moves them), one candidate
+    task is added for the newcomer, and only the newcomer's policy
+    differences are computed (:func:`extend_differences`). It takes
+    ``config.arrival_steps`` steps, and more, up to ``config.steps``, while
+    a demonstration is undecided (no membership above 0.5: the newcomer,
+    usually, until it joins a task or founds one).
+
+    Parameters
+    ----------
+    demonstrations : sequence of Demonstration
+        Those ``previous`` grouped, then the newcomer.
+    previous : GroupingResult
+        The grouping of all but the newcomer.
+    """
+    n = len(demonstrations)
+    if previous.memberships.shape[0] != n - 1:
+        raise ValueError(f"the previous grouping holds {previous.memberships.shape[0]} demonstrations, "
+                         f"not the {n - 1} before the newcomer")
+    diff = extend_differences(demonstrations, previous.differences, config.framings, config.velocity_weight,
+                              config.compare_points)
+    return group(demonstrations, config, rng, observer, start=warm_start(previous.memberships, config.floor, rng),
+                 differences=diff, settle=min(config.arrival_steps, config.steps))
+
+
+def group_incrementally(
+    demonstrations: Sequence[Demonstration],
+    config: GroupingConfig,
+    rng: np.random.Generator,
+    observer: Callable[[int, GroupingState], None] | None = None,
+) -> list[GroupingResult]:
+    """Group the demonstrations as they arrive, one at a time, in the given order.
+
+    The first two are grouped from random memberships (:func:`group`);
+    each later one by :func:`regroup`. ``observer`` gets (arrival, state),
+    the arrival counting the demonstrations held.
+
+    Returns
+    -------
+    results : list of GroupingResult
+        One per arrival from the second on; the last is the final grouping.
+    """
+    if len(demonstrations) < 2:
+        raise ValueError(f"grouping needs at least 2 demonstrations, got {len(demonstrations)}")
+
+    def watch(arrival):
+        return None if observer is None else (lambda state: observer(arrival, state))
+
+    results = [group(demonstrations[:2], config, rng, watch(2))]
+    for k in range(3, len(demonstrations) + 1):
+        results.append(regroup(demonstrations[:k], results[-1], config, rng, watch(k)))
+    return results

@@ -17,7 +17,7 @@ import numpy as np
 
 from .demonstration import CONTEXT_CHANNELS, SPEECH_DIMS, Demonstration
 from .framing import FRAMINGS, Framing
-from .grouping import GroupingConfig, GroupingResult, GroupingState, group
+from .grouping import GroupingConfig, GroupingResult, GroupingState, group, group_incrementally, regroup
 from .ilogmr import ILOGMR
 from .seeds import episode_rng
 from .selection import TaskRegions, fit_task_regions, log_relevance, speech_concentration, speech_switch_fraction
@@ -208,7 +208,7 @@ class Learner:
         return len(self.demonstrations[0].speech) if self.demonstrations else 0
 
     def learn(self, observer: Callable[[GroupingState], None] | None = None, method: str = "grouping",
-              n_tasks: int | None = None) -> GroupingResult:
+              n_tasks: int | None = None, incremental: bool = False) -> GroupingResult:
         """Group the demonstrations, find each task's framing and region.
 
         Parameters
@@ -218,8 +218,20 @@ class Learner:
         method : str
             ``"grouping"`` (II-C) or a baseline of :mod:`imitlang.baselines`,
             which is given the number of tasks ``n_tasks``.
+        incremental : bool
+            Group as the demonstrations arrived, one at a time in their order
+            (:func:`imitlang.grouping.group_incrementally`); or, when the
+            learner has grouped all but the last already, regroup from that
+            grouping (:func:`imitlang.grouping.regroup`).
         """
-        if method == "grouping":
+        if method == "grouping" and incremental:
+            held = len(self.demonstrations)
+            if self.grouping is not None and self.grouping.memberships.shape[0] == held - 1:
+                result = regroup(self.demonstrations, self.grouping, self.config.grouping, self.rng, observer)
+            else:
+                result = group_incrementally(self.demonstrations, self.config.grouping, self.rng,
+                                             None if observer is None else (lambda arrival, state: observer(state)))[-1]
+        elif method == "grouping":
             result = group(self.demonstrations, self.config.grouping, self.rng, observer)
         else:
             from .baselines import baseline_grouping

@@ -17,7 +17,7 @@ import numpy as np
 __all__ = ["SeedStreams", "episode_rng", "PURPOSES"]
 
 #: What a stream of :func:`episode_rng` is for, as the integer mixed into its seed.
-PURPOSES = {"reproduction": 1}
+PURPOSES = {"reproduction": 1, "arrival": 2}
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from deployment import ENV, ROOT
 
 KEYS = {"grouping_paper2010_ms", "grouping_scaling", "grouping_exponent", "ilogmr_tick_ms", "local_fit_ms",
         "local_fit_vs_gmr_speedup", "local_fit_vs_gmr_error_ratio", "dtw_pair_ms", "dtw_vs_dtaidistance_ratio",
-        "speech_encode_ms", "evaluate_seed_s", "run_seed0_s"}
+        "speech_encode_ms", "evaluate_seed_s", "run_seed0_s", "incremental_add_ms", "grouping_ms"}
 
 
 @pytest.mark.slow
