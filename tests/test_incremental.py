@@ -36,8 +36,8 @@ def test_regroup_refuses_a_previous_grouping_of_other_demonstrations():
         regroup(demos[:7], previous, CONFIG, np.random.default_rng(0))
 
 
-@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow),
-                                  pytest.param(3, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_one_at_a_time_in_random_order_gives_the_batch_partition(seed):
     demos, truth = _demos(load_scenario("paper2010"), seed)
     batch = group(demos, CONFIG, SeedStreams.from_seed(seed).learner)
@@ -59,7 +59,8 @@ def _with_a_sixth_task() -> Scenario:
     return Scenario.model_validate(data)
 
 
-@pytest.mark.parametrize("seed", [0, pytest.param(4, marks=pytest.mark.slow), pytest.param(7, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 4, 7])
 def test_teaching_a_sixth_task_leaves_the_first_five_unchanged(seed):
     demos, names = _demos(_with_a_sixth_task(), seed)
     first = [d for d, n in zip(demos, names) if n != "f"]
