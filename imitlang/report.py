@@ -193,16 +193,35 @@ def plot_local_data(runs: Sequence[tuple[str, RecordedRun]], path: Path, n_ticks
     fig.savefig(path, dpi=DPI)
 
 
+def _draw_on_two_cores(jobs: list) -> None:
+    """Run the drawing jobs, half of them in a forked child where fork exists (drawing is most of the time)."""
+    import multiprocessing
+    import os
+
+    if "fork" not in multiprocessing.get_all_start_methods() or (os.cpu_count() or 1) < 2 or len(jobs) < 2:
+        for plot, args in jobs:
+            plot(*args)
+        return
+    _subplots(1, 1, (1, 1))  # matplotlib's imports done once, before the fork
+    child_jobs, own_jobs = jobs[::2], jobs[1::2]
+    child = multiprocessing.get_context("fork").Process(target=lambda: [plot(*args) for plot, args in child_jobs])
+    child.start()
+    for plot, args in own_jobs:
+        plot(*args)
+    child.join()
+    if child.exitcode != 0:
+        raise RuntimeError(f"drawing {', '.join(str(a[1].name) for _, a in child_jobs)} failed "
+                           f"(exit code {child.exitcode})")
+
+
 def write_report(runs: Sequence[tuple[str, RecordedRun]], out: str | Path) -> list[Path]:
     """The four figures and ``report.md`` (results table and figures) in ``out``; returns the paths."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figures = {"memberships.png": plot_memberships, "tasks.png": plot_tasks,
                "reproductions.png": plot_reproductions, "local_data.png": plot_local_data}
-    written = []
-    for name, plot in figures.items():
-        plot(runs, out / name)
-        written.append(out / name)
+    written = [out / name for name in figures]
+    _draw_on_two_cores([(plot, (runs, out / name)) for name, plot in figures.items()])
     text = ["# Report", ""]
     for name, run in runs:
         text += [f"## {name}", "", "```", format_summary(name, summary(run)), "```", ""]
