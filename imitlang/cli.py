@@ -152,9 +152,10 @@ def cmd_group(args: argparse.Namespace) -> int:
 
         recorder = Recorder(Path(args.record).stem, args.record, blueprint_framings=tuple(
             f.name for f in config.framings if demos.objects is not None or f.origins == ("absolute",)))
-    result, demonstrations, config = group_recorded(
-        demos, config, np.random.default_rng(args.seed),
-        None if recorder is None else recorder.grouping_state)
+    # the batch grouping's steps are logged after it (their colours need the demonstrations as grouped)
+    observer = recorder.arrival_state if recorder is not None and args.incremental else None
+    result, demonstrations, config = group_recorded(demos, config, np.random.default_rng(args.seed), observer,
+                                                    incremental=args.incremental)
     if recorder is not None:
         recorder.demonstrations(demonstrations, config.framings)
         for state in result.history:
@@ -302,6 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     gr.add_argument("--seed", type=non_negative_int, default=0, help="draws the initial memberships")
     gr.add_argument("--json", default=None, help="write tasks_found, labels, framings and ari here")
     gr.add_argument("--record", default=None, help="write the grouping's Rerun recording here (.rrd)")
+    gr.add_argument("--incremental", action="store_true",
+                    help="as if they arrived one at a time in the file's order: regroup after each")
     gr.set_defaults(func=cmd_group)
 
     ins = sub.add_parser("inspect", help="what a recording holds: the grouping, the tasks, the episodes")

@@ -224,7 +224,8 @@ def normalise(demos: RecordedDemonstrations) -> tuple[list[np.ndarray], np.ndarr
     return positions, objects, length
 
 
-def group_recorded(demos: RecordedDemonstrations, config, rng: np.random.Generator, observer=None):
+def group_recorded(demos: RecordedDemonstrations, config, rng: np.random.Generator, observer=None,
+                   incremental: bool = False):
     """Group recorded demonstrations as the learner groups simulated ones (:func:`imitlang.grouping.group`).
 
     Without objects, the object is put at the origin and only the absolute
@@ -236,7 +237,11 @@ def group_recorded(demos: RecordedDemonstrations, config, rng: np.random.Generat
     config : GroupingConfig
     rng : numpy.random.Generator
     observer : callable, optional
-        Receives every grouping state.
+        Receives every grouping state (and, with ``incremental``, the
+        arrival first: ``observer(arrival, state)``).
+    incremental : bool
+        Group them as if they arrived one at a time, in the file's order
+        (:func:`imitlang.grouping.group_incrementally`).
 
     Returns
     -------
@@ -249,7 +254,7 @@ def group_recorded(demos: RecordedDemonstrations, config, rng: np.random.Generat
     import dataclasses
 
     from .demonstration import Demonstration
-    from .grouping import group
+    from .grouping import group, group_incrementally
 
     positions, objects, _ = normalise(demos)
     if objects is None:
@@ -258,4 +263,6 @@ def group_recorded(demos: RecordedDemonstrations, config, rng: np.random.Generat
     speech = demos.speech if demos.speech is not None else np.ones((len(positions), 1))
     demonstrations = [Demonstration(p, o, s, id=f"demo-{i:03d}")
                       for i, (p, o, s) in enumerate(zip(positions, objects, speech))]
+    if incremental:
+        return group_incrementally(demonstrations, config, rng, observer)[-1], demonstrations, config
     return group(demonstrations, config, rng, observer), demonstrations, config

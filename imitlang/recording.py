@@ -178,6 +178,17 @@ class Recorder:
         self.rec.log("grouping/mass", rr.SeriesLines(names=[f"candidate {t}" for t in range(len(demos))]),
                      static=True)
 
+    def arrival_state(self, arrival: int, state) -> None:
+        """One step of the regrouping after an arrival (incremental grouping): its memberships under
+        ``grouping/arrivals/<arrival>``, on the ``grouping_step`` and ``arrival`` timelines."""
+        if not self.enabled:
+            return
+        self._grouping_time(state.step)
+        self.rec.set_time("arrival", sequence=int(arrival))
+        m = np.asarray(state.memberships, dtype=np.float32)
+        self.rec.log(f"grouping/arrivals/{arrival:03d}/memberships",
+                     rr.Tensor(m, dim_names=["demonstration", "candidate_task"], value_range=(0.0, 1.0)))
+
     def grouping_state(self, state) -> None:
         """One grouping step: memberships, tension, mass, group colours.
 
@@ -382,6 +393,9 @@ class RecordedRun:
     framed : dict of str to list of array, shape (n_samples, 2)
         Each demonstration's path seen in each framing of the grouping.
     episodes : list of RecordedEpisode
+    arrivals : dict of int to array, shape (n_steps + 1, arrival, arrival)
+        For an incremental grouping, the memberships of each regrouping,
+        by the number of demonstrations held then.
     """
 
     memberships: np.ndarray
@@ -395,6 +409,7 @@ class RecordedRun:
     speech: np.ndarray | None
     framed: dict
     episodes: list
+    arrivals: dict = field(default_factory=dict)
 
     def certainty(self, high: float = 0.95, low: float = 0.005) -> np.ndarray:
         """Fraction of memberships above ``high`` or below ``low`` at each step, shape (n_steps + 1,)
@@ -445,6 +460,7 @@ def load(path: str | Path) -> RecordedRun:
     demos: list = []
     framed: dict = {}
     episodes: dict[int, RecordedEpisode] = {}
+    arrivals: dict[int, dict[int, np.ndarray]] = {}
 
     def episode(n) -> RecordedEpisode:
         return episodes.setdefault(int(n), RecordedEpisode(int(n)))
@@ -454,7 +470,7 @@ def load(path: str | Path) -> RecordedRun:
               "/reproduction/selected", "/reproduction/neighbours", "/reproduction/object", "/reproduction/ideal_shape")
     for chunk in chunks:
         entity = chunk.entity_path
-        if not (entity in wanted or entity.startswith("/episodes/")
+        if not (entity in wanted or entity.startswith(("/episodes/", "/grouping/arrivals/"))
                 or (entity.startswith("/grouping/framing_") and entity.endswith("/demos"))):
             continue  # what only the viewer needs: the growing paths, arrows, texts, sounds
         index, data = _columns(chunk.to_record_batch())
@@ -466,7 +482,11 @@ def load(path: str | Path) -> RecordedRun:
             step = idx.get("grouping_step", [None] * rows)[r]
             ep = idx.get("episode", [None] * rows)[r]
             tick = idx.get("tick", [None] * rows)[r]
-            if entity == "/grouping/memberships" and col["Tensor:data"][r]:
+            if entity.startswith("/grouping/arrivals/") and col["Tensor:data"][r]:
+                tensor = col["Tensor:data"][r][0]
+                arrivals.setdefault(int(entity.split("/")[3]), {})[step] = np.asarray(
+                    tensor["buffer"], dtype=float).reshape(tensor["shape"])
+            elif entity == "/grouping/memberships" and col["Tensor:data"][r]:
                 tensor = col["Tensor:data"][r][0]
                 steps[step] = np.asarray(tensor["buffer"], dtype=float).reshape(tensor["shape"])
             elif entity in ("/grouping/tension", "/grouping/mass") and col.get("Scalars:scalars"):
@@ -512,4 +532,5 @@ def load(path: str | Path) -> RecordedRun:
         tension=np.array([tension.get(s, [np.nan] * n_candidates) for s in order], dtype=float),
         mass=np.array([mass.get(s, [np.nan] * n_candidates) for s in order], dtype=float),
         labels=labels, framings=framings, demonstration_ids=ids, demonstrations=demos, objects=objects,
-        speech=speech, framed=framed, episodes=[episodes[k] for k in sorted(episodes)])
+        speech=speech, framed=framed, episodes=[episodes[k] for k in sorted(episodes)],
+        arrivals={a: np.stack([steps_[s] for s in sorted(steps_)]) for a, steps_ in sorted(arrivals.items())})

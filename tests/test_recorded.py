@@ -141,7 +141,24 @@ def test_group_writes_its_json_and_its_recording(tmp_path, capsys):
     loaded = load(rrd)  # the same, read back as data
     assert loaded.memberships.shape == (51, len(paths), len(paths))
     assert loaded.labels.tolist() == result["labels"] and loaded.framings == result["framings"]
-    assert loaded.episodes == []
+    assert loaded.episodes == [] and loaded.arrivals == {}
+
+
+def test_an_incremental_grouping_is_recorded_arrival_by_arrival(tmp_path):
+    from imitlang.recording import load
+
+    rng = np.random.default_rng(2)
+    paths, labels = _strokes(rng, 2)
+    path = _npz(tmp_path / "d.npz", paths, labels)
+    out, rrd = tmp_path / "out.json", tmp_path / "g.rrd"
+    assert main(["group", str(path), "--incremental", "--json", str(out), "--record", str(rrd)]) == 0
+    result = json.loads(out.read_text())
+    assert result["ari"] == 1.0
+    loaded = load(rrd)
+    assert sorted(loaded.arrivals) == list(range(2, len(paths) + 1))  # one grouping per arrival
+    for arrival, memberships in loaded.arrivals.items():
+        assert memberships.shape[1:] == (arrival, arrival) and len(memberships) >= 2
+    assert loaded.labels.tolist() == result["labels"]
 
 
 @pytest.mark.parametrize("takes", [4, pytest.param(10, marks=pytest.mark.slow)])
