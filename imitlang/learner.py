@@ -208,7 +208,8 @@ class Learner:
         return len(self.demonstrations[0].speech) if self.demonstrations else 0
 
     def learn(self, observer: Callable[[GroupingState], None] | None = None, method: str = "grouping",
-              n_tasks: int | None = None, incremental: bool = False) -> GroupingResult:
+              n_tasks: int | None = None, incremental: bool = False,
+              arrival_observer: Callable[[int, GroupingState], None] | None = None) -> GroupingResult:
         """Group the demonstrations, find each task's framing and region.
 
         Parameters
@@ -223,14 +224,19 @@ class Learner:
             (:func:`imitlang.grouping.group_incrementally`); or, when the
             learner has grouped all but the last already, regroup from that
             grouping (:func:`imitlang.grouping.regroup`).
+        arrival_observer : callable, optional
+            With ``incremental``, receives (arrival, state) for every step of
+            every regrouping; ``observer`` then gets the last regrouping's.
         """
         if method == "grouping" and incremental:
             held = len(self.demonstrations)
             if self.grouping is not None and self.grouping.memberships.shape[0] == held - 1:
                 result = regroup(self.demonstrations, self.grouping, self.config.grouping, self.rng, observer)
             else:
-                result = group_incrementally(self.demonstrations, self.config.grouping, self.rng,
-                                             None if observer is None else (lambda arrival, state: observer(state)))[-1]
+                result = group_incrementally(self.demonstrations, self.config.grouping, self.rng, arrival_observer)[-1]
+                if observer is not None:
+                    for state in result.history:
+                        observer(state)
         elif method == "grouping":
             result = group(self.demonstrations, self.config.grouping, self.rng, observer)
         else:

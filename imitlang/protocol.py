@@ -83,6 +83,8 @@ class ExperimentSetup(Message):
     sound_ids: list[str] = Field(default_factory=list, description="the environment sounds that will be sent")
     demonstration_ids: list[str] = Field(default_factory=list, description="the demonstrations that will be sent")
     n_episodes: int = Field(default=0, ge=0, description="the reproduction scenes that will be sent")
+    incremental: bool = Field(default=False, description="group as the demonstrations arrived, in their index order "
+                                                        "(II-C, incremental grouping); false: all at once")
     hearing: dict = Field(default_factory=dict, description="the Hearing's description()")
     encoder: dict | None = Field(
         default=None,

@@ -40,7 +40,7 @@ from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcom
                                decode)
 from imitlang.recording import Recorder
 from imitlang.scoring import IdealShape, majority_labels, score_episode, seed_record
-from imitlang.seeds import SeedStreams
+from imitlang.seeds import SeedStreams, episode_rng
 
 from .bus import ALL_REPLIES, Item, Peers, Service, log
 
@@ -190,13 +190,18 @@ def run(args, bus: Service, recorder: Recorder, progress: dict) -> dict:
     sounds = [SoundMessage(id=f"env-{i:03d}", index=i, sample_rate=int(sound.sample_rate),
                            samples=np.asarray(sound.wave, float).tolist()) for i, sound in enumerate(environment)]
     utterances = hearing.demonstration_sounds  # None: the oracle sends vectors
+    # the order the learner takes them in: as drawn, or for an incremental run the seed's arrival order (run_seed's)
+    order = (episode_rng(args.seed, "arrival", 0).permutation(len(demos)) if args.incremental
+             else np.arange(len(demos)))
     messages = [DemonstrationMessage.from_arrays(
-        d.id, i, d.positions, d.object_position,
-        **({"speech": d.speech} if utterances is None else {"utterance": Utterance.from_sound(utterances[i])}))
-        for i, d in enumerate(demos)]
+        demos[i].id, k, demos[i].positions, demos[i].object_position,
+        **({"speech": demos[i].speech} if utterances is None else {"utterance": Utterance.from_sound(utterances[i])}))
+        for k, i in enumerate(order)]
+    truth = [truth[i] for i in order]
     setup = ExperimentSetup(seed=args.seed, variant=config.name, n_demonstrations=len(demos),
                             sound_ids=[s.id for s in sounds], demonstration_ids=[d.id for d in demos],
-                            n_episodes=len(scenes), hearing=speech_description, encoder=hearing.encoder_settings)
+                            n_episodes=len(scenes), incremental=bool(args.incremental), hearing=speech_description,
+                            encoder=hearing.encoder_settings)
     deadline = args.grace + args.wait
     result = teach(bus, watch, setup, sounds, messages, deadline, args.learn_timeout)
     recorder.sounds([s.wave for s in environment], [f"env_{i:03d}" for i in range(len(environment))])

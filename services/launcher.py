@@ -89,6 +89,8 @@ def _experiment_argv(args) -> list[str]:
         value = getattr(args, option, None)
         if value:
             argv += ["--" + option.replace("_", "-"), str(value)]
+    if getattr(args, "incremental", False):
+        argv.append("--incremental")
     return argv
 
 

@@ -243,7 +243,8 @@ class LearnerService:
             states.append(state.step)
             self.recorder.grouping_state(state)
 
-        result = self.learner.learn(observe)
+        result = self.learner.learn(observe, incremental=self.setup.incremental,
+                                    arrival_observer=self.recorder.arrival_state)
         self.tasks = [
             LearnedTaskMessage(index=t.index, column=t.column, members=t.members.tolist(), framing=t.framing.name,
                                speech_relevance=t.speech_relevance, speech_concentration=t.speech_concentration,

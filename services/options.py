@@ -81,6 +81,8 @@ def add_demonstrator_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the learner and robot")
     parser.add_argument("--learn-timeout", type=float, default=300.0)
     parser.add_argument("--episode-timeout", type=float, default=120.0)
+    parser.add_argument("--incremental", action="store_true",
+                        help="the learner groups the demonstrations as they arrive, in the seed's arrival order")
     parser.add_argument("--attempts", type=int, default=5,
                         help="times an episode is tried when faults interrupt it (default %(default)s)")
 
@@ -104,6 +106,8 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress lines from the roles")
     parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
                         help="seconds a role may be missing before the run counts it as gone (default %(default)s)")
+    parser.add_argument("--incremental", action="store_true",
+                        help="the learner groups the demonstrations as they arrive, one at a time (default: all at once)")
     parser.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
                         help="stream every process live to a Rerun viewer: a new one, or the one at URL "
                              "(rerun+http://HOST:PORT/proxy); the .rrd files are written as well")

@@ -237,3 +237,28 @@ def test_inspect_and_report_from_the_recording(run, tmp_path):
         data = (report / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
         assert f"]({name})" in (report / "report.md").read_text()
+
+
+def test_an_incremental_run_matches_run_seed_incremental_and_records_each_arrival(tmp_path, scenario_file):
+    """imitlang run --incremental: the learner groups the demonstrations as they arrive, in the seed's arrival
+    order, with the same result as the single-process incremental experiment; the recording has every arrival."""
+    from imitlang.experiment import run_seed
+    from imitlang.hearing import OracleHearing
+    from imitlang.learner import learner_config
+    from imitlang.recording import load
+    from imitlang.scenario import load_scenario
+
+    done = subprocess.run(
+        [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario_file), "--seed", "2", "--speech", "oracle",
+         "--incremental", "--out", str(tmp_path), "--run-id", "itest-incremental", "--timeout", "240"],
+        cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    record = json.loads((tmp_path / "itest-incremental.json").read_text())
+    scenario = load_scenario(str(scenario_file))
+    reference = run_seed(scenario, 2, learner_config("default"), OracleHearing(scenario.trigger_words),
+                         incremental=True)
+    for key in ("tasks_found", "ari", "tasks", "selection_correct", "reproduction_success"):
+        assert record[key] == reference[key], key
+    assert [e["ticks"] for e in record["episodes"]] == [e["ticks"] for e in reference["episodes"]]
+    loaded = load(tmp_path / "itest-incremental.rrd")
+    assert sorted(loaded.arrivals) == list(range(2, 21))
