@@ -29,13 +29,12 @@ from typing import Any, Callable
 
 import zenoh
 
+from .options import DEFAULT_GRACE
 from imitlang.protocol import (MAX_PAYLOAD_BYTES, Ack, Control, ErrorMessage, Keys, Message, ProcessInfo,
                                ProtocolError, StatusMessage, decode, encode)
 
 __all__ = ["client_config", "router_config", "Service", "Item", "Peers", "log", "RELIABLE", "ALL_REPLIES"]
 
-#: Seconds a role may be missing from the liveliness tokens before it counts as gone.
-GRACE = 30.0
 
 RELIABLE = dict(congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
 #: Ask every matching queryable, keep every reply (``status/*`` gets one per role).
@@ -93,7 +92,7 @@ class Peers:
     seconds.
     """
 
-    def __init__(self, grace: float = GRACE) -> None:
+    def __init__(self, grace: float = DEFAULT_GRACE) -> None:
         self.grace = grace
         self.up: set[str] = set()
         self.missing_since: dict[str, float] = {}

@@ -44,11 +44,11 @@ ROLE = "learner"
 class LearnerService:
     """State of the learner role between messages."""
 
-    def __init__(self, bus: Service, recorder: Recorder, store: TeachingStore) -> None:
+    def __init__(self, bus: Service, recorder: Recorder, store: TeachingStore, grace: float) -> None:
         self.bus = bus
         self.recorder = recorder
         self.store = store
-        self.peers = Peers()
+        self.peers = Peers(grace)
         self.learner: Learner | None = None
         self.setup: ExperimentSetup | None = None
         self.demos: dict[str, tuple[DemonstrationMessage, np.ndarray]] = {}
@@ -356,8 +356,7 @@ def serve(args) -> int:
     recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     deadline = time.monotonic() + args.lifetime
     with Service(ROLE, args.run_id, args.connect, -1, args.auth) as bus:
-        service = LearnerService(bus, recorder, TeachingStore(args.data_dir))
-        service.peers.grace = args.grace
+        service = LearnerService(bus, recorder, TeachingStore(args.data_dir), args.grace)
         service.restore()
         k = bus.keys
         for key in (k.learner_setup, k.sound(), k.demo(), k.learner_learn, k.scene(), k.learner_holds):

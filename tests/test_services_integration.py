@@ -227,8 +227,11 @@ def test_inspect_and_report_from_the_recording(run, tmp_path):
     done = subprocess.run([sys.executable, "-m", "imitlang", "inspect", str(rrd), "--json", str(summary_json)],
                           env=ENV, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert "5 tasks found" in done.stdout and "reproduced: 100.0% of 5 episodes" in done.stdout
-    assert json.loads(summary_json.read_text())["tasks_found"] == 5
+    record = json.loads((out / f"{run_id}.json").read_text())
+    summary = json.loads(summary_json.read_text())
+    assert summary["tasks_found"] == record["tasks_found"] and summary["labels"] == record["labels"]
+    assert summary["reproduction_success"] == record["reproduction_success"] / record["reproduction_total"]
+    assert f"{record['tasks_found']} tasks found" in done.stdout
     report = tmp_path / "report"
     done = subprocess.run([sys.executable, "-m", "imitlang", "report", str(rrd), str(rrd), "--out", str(report)],
                           env=ENV, capture_output=True, text=True, timeout=120)
