@@ -242,10 +242,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _service(module: str):
-    """A handler that imports ``imitlang.services.<module>`` and calls its ``serve(args)``."""
+def _service(module: str, function: str = "serve"):
+    """A handler that imports ``imitlang.services.<module>`` and calls its ``serve(args)`` (or ``function``)."""
     def handler(args: argparse.Namespace) -> int:
-        return importlib.import_module(f"imitlang.services.{module}").serve(args)
+        return getattr(importlib.import_module(f"imitlang.services.{module}"), function)(args)
     return handler
 
 
@@ -338,6 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("robot", "robot", service_options.add_robot_options, "the simulated robot role"),
         ("demonstrator", "demonstrator", service_options.add_demonstrator_options,
          "the demonstrator role (drives the experiment, writes the results)"),
+        ("teacher", "teacher", service_options.add_teacher_options, "the teacher role: the teaching page"),
         ("status", "status", service_options.add_status_options, "ask the roles of a run what they hold and do"),
         ("credentials", "security", service_options.add_credentials_options,
          "write a router configuration with authentication and access control, and each role's credentials"),
@@ -346,6 +347,10 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=text, description=text)
         add_options(p)
         p.set_defaults(func=_service(module))
+    text = "teach the robot yourself: a page where you draw and speak, the learner regrouping as you go"
+    p = sub.add_parser("teach", help=text, description=text)
+    service_options.add_teach_options(p)
+    p.set_defaults(func=_service("launcher", "teach"))
     return parser
 
 

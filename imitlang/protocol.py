@@ -79,17 +79,26 @@ class ExperimentSetup(Message):
 
     seed: int
     variant: str
-    n_demonstrations: int = Field(ge=1)
+    n_demonstrations: int = Field(ge=0, description="0 when teaching: a person shows as many as they like")
     sound_ids: list[str] = Field(default_factory=list, description="the environment sounds that will be sent")
     demonstration_ids: list[str] = Field(default_factory=list, description="the demonstrations that will be sent")
     n_episodes: int = Field(default=0, ge=0, description="the reproduction scenes that will be sent")
     incremental: bool = Field(default=False, description="group as the demonstrations arrived, in their index order "
                                                         "(II-C, incremental grouping); false: all at once")
+    teaching: bool = Field(default=False, description="a person teaches (imitlang teach): nothing is announced, "
+                                                     "the learner regroups at each learn request, from its last "
+                                                     "grouping, and takes scenes at any time after")
     hearing: dict = Field(default_factory=dict, description="the Hearing's description()")
     encoder: dict | None = Field(
         default=None,
         description="SpeechEncoder settings: the learner learns the speech prototypes from the environment "
                     "sounds and hears every utterance itself; null when vectors are sent (the oracle ablation)")
+
+    @model_validator(mode="after")
+    def _announced(self):
+        if not self.teaching and self.n_demonstrations < 1:
+            raise ValueError("n_demonstrations must be at least 1 (0 only when teaching)")
+        return self
 
 
 def _short_enough(sample_rate: int, samples: list) -> None:

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RecordedDemonstrations", "read_demonstrations", "normalise", "STEPS_PER_LENGTH"]
+__all__ = ["RecordedDemonstrations", "read_demonstrations", "normalise", "resample_path", "STEPS_PER_LENGTH"]
 
 #: Resampled steps per unit of the data set's length (the simulator's demonstrations have about as many).
 STEPS_PER_LENGTH = 33
@@ -188,7 +188,7 @@ def read_demonstrations(path: str | Path) -> RecordedDemonstrations:
     return demos
 
 
-def _resample(path: np.ndarray, step: float) -> np.ndarray:
+def resample_path(path: np.ndarray, step: float) -> np.ndarray:
     """Points at equal arc-length steps along a path, after merging moves shorter than a step's tenth."""
     kept = [path[0]]
     for point in path[1:]:
@@ -219,7 +219,7 @@ def normalise(demos: RecordedDemonstrations) -> tuple[list[np.ndarray], np.ndarr
     if not length > 0:
         raise RecordingError("every demonstration stands still: nothing to group")
     step = 1.0 / STEPS_PER_LENGTH
-    positions = [_resample(p / length, step) for p in demos.positions]
+    positions = [resample_path(p / length, step) for p in demos.positions]
     objects = None if demos.objects is None else demos.objects / length
     return positions, objects, length
 

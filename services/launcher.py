@@ -321,3 +321,102 @@ def framings_for(args) -> tuple[str, ...]:
     from imitlang.learner import learner_config
 
     return tuple(f.name for f in learner_config(args.variant).grouping.framings)
+
+
+def teach(args) -> int:
+    """``imitlang teach``: a router, the learner, the robot and the teacher's page; returns the exit code.
+
+    Runs until the person presses "Finish teaching" on the page, or the
+    launcher is interrupted (Ctrl-C, SIGTERM), which the teacher is told
+    with SIGTERM so that it ends as from the page: it writes the session's
+    data set (``DIR/<run-id>.session.zip``) and tells the others to stop;
+    the recordings are then merged into ``DIR/<run-id>.rrd``.
+    """
+    from imitlang.scenario import load_scenario
+
+    from .security import write_credentials
+
+    os.environ["RERUN_ANALYTICS"] = "off"
+    resolve_paths(args)
+    load_scenario(args.scenario)
+    framings = framings_for(args)
+    if not 0 <= args.port <= 65535:
+        raise ValueError(f"--port must be 0 (any free port) to 65535, not {args.port}")
+    run_id = args.run_id or f"teach-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    parts_dir, data_dir = out_dir / f"{run_id}.parts", out_dir / f"{run_id}.data"
+    for folder in (parts_dir, data_dir):
+        shutil.rmtree(folder, ignore_errors=True)
+    parts_dir.mkdir()
+    auth = data_dir / "auth"
+    write_credentials(auth)
+    rrd, session = out_dir / f"{run_id}.rrd", out_dir / f"{run_id}.session.zip"
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    env = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONUNBUFFERED": "1"}
+    runner = Supervisor(env, None, parts_dir)
+    lifetime = float(args.timeout)
+
+    def on_term(*_):
+        raise KeyboardInterrupt("terminated")
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        runner.spawn("router", ["--listen", endpoint, "--auth", str(auth), "--lifetime", str(lifetime + 60)],
+                     recorded=False)
+        wait_for_port(port, 15.0)
+        common = ["--connect", endpoint, "--run", run_id, "--lifetime", str(lifetime + 30), "--auth", str(auth),
+                  "--grace", str(args.grace)]
+        viewer = live_viewer(args.viewer, env)
+        if viewer is not None:
+            from imitlang.recording import send_blueprint
+
+            send_blueprint(viewer, run_id, framings)
+            common += ["--viewer", viewer]
+            print(f"[launcher] streaming live to the Rerun viewer at {viewer}", flush=True)
+        runner.spawn("learner", [*common, "--data-dir", str(data_dir / "learner")])
+        runner.spawn("robot", common)
+        teacher_argv = [*common, "--scenario", str(args.scenario), "--variant", args.variant, "--seed", str(args.seed),
+                        "--port", str(args.port), "--session", str(session)]
+        if args.url_file:
+            teacher_argv += ["--url-file", str(Path(args.url_file).resolve())]
+        runner.spawn("teacher", teacher_argv, recorded=False)
+        teacher = runner.procs["teacher"]
+        started = time.monotonic()
+        code = None
+        while code is None:
+            try:
+                code = teacher.wait(0.5)
+            except subprocess.TimeoutExpired:
+                if time.monotonic() - started > lifetime:
+                    print(f"[launcher] teaching went on for {lifetime:g} s; stopping", file=sys.stderr, flush=True)
+                    teacher.send_signal(signal.SIGTERM)
+                    code = teacher.wait(30)
+                runner.restart_exited()
+    except KeyboardInterrupt:
+        teacher = runner.procs.get("teacher")
+        if teacher is None:
+            runner.kill_all()
+            return 130
+        print("[launcher] stopping: the teacher writes the session, the recordings are merged", flush=True)
+        teacher.send_signal(signal.SIGTERM)
+        try:
+            code = teacher.wait(30)
+        except subprocess.TimeoutExpired:
+            code = 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    try:
+        workers = {k: v for k, v in runner.procs.items() if k not in ("router", "teacher")}
+        _stop(workers, None, 20.0)
+        runner.procs["router"].send_signal(signal.SIGTERM)
+        _stop(runner.procs, runner.pgid, 10.0)
+        save_blueprint(parts_dir / "blueprint.rrd", run_id, framings)
+        merge(runner.parts(), rrd)
+        shutil.rmtree(parts_dir, ignore_errors=True)
+    finally:
+        runner.kill_all()
+        shutil.rmtree(auth, ignore_errors=True)
+    print(f"\nwrote {rrd} (view it with: rerun {rrd})" + (f" and {session}" if session.exists() else ""), flush=True)
+    return 0 if code == 0 else 1

@@ -56,6 +56,7 @@ class LearnerService:
         self.encoder = None
         self.tasks: list[LearnedTaskMessage] = []
         self.learned: LearnResult | None = None
+        self.learned_ids: list[str] = []
         self.episode: int | None = None
         self.attempt = 0
         self.selection: SelectionMessage | None = None
@@ -133,7 +134,7 @@ class LearnerService:
             else:
                 self.bus.reject(item, f"a different {kind} under the id {message_id!r}, which is held", "conflict")
             return False
-        if self.learned is not None:
+        if self.learned is not None and not self.setup.teaching:
             self.bus.reject(item, f"{kind} {message_id!r} after the learner has grouped", "order")
             return False
         return True
@@ -210,9 +211,14 @@ class LearnerService:
         if self.learner is None:
             self.bus.reject(item, "learn before learner/setup", "order")
             return
-        if self.learned is not None:  # asked again (a resend, or after a restart): the same answer
-            if item.query is not None:
+        if self.learned is not None and (not self.setup.teaching
+                                         or request.demonstration_ids == self.learned_ids):
+            if item.query is not None:  # asked again (a resend, or after a restart): the same answer
                 self.bus.reply(item, self.learned)
+            return
+        if len(request.demonstration_ids) < 2:
+            self.bus.reject(item, f"{len(request.demonstration_ids)} demonstration(s): grouping needs at least 2",
+                            "order")
             return
         missing = [i for i in request.demonstration_ids if i not in self.demos]
         if missing:
@@ -223,6 +229,7 @@ class LearnerService:
             self.bus.reject(item, "the learn request does not name the announced demonstrations", "not announced")
             return
         self.learned = self._learn(request)
+        self.learned_ids = list(request.demonstration_ids)
         self.store.save_learned({"demonstration_ids": request.demonstration_ids,
                                  "n_tasks": self.learned.n_tasks, "labels": self.learned.labels})
         if item.query is not None:
@@ -242,6 +249,8 @@ class LearnerService:
         def observe(state):
             states.append(state.step)
             self.recorder.grouping_state(state)
+            if self.setup.teaching:  # each learn request is one arrival
+                self.recorder.arrival_state(len(demos), state)
 
         result = self.learner.learn(observe, incremental=self.setup.incremental,
                                     arrival_observer=self.recorder.arrival_state)
@@ -280,6 +289,7 @@ class LearnerService:
         log(ROLE, f"restored from {self.store.folder}: {len(self.sounds)} sounds, {len(self.demos)} demonstrations")
         if held["learned"] is not None:
             self.learned = self._learn(LearnRequest(demonstration_ids=held["learned"]["demonstration_ids"]))
+            self.learned_ids = list(held["learned"]["demonstration_ids"])
             if self.learned.labels != held["learned"]["labels"]:
                 raise RuntimeError("learning again from the stored demonstrations gave other tasks")
 

@@ -11,7 +11,8 @@ import argparse
 from imitlang.options import add_experiment_options, non_negative_int
 
 __all__ = ["add_role_options", "add_router_options", "add_learner_options", "add_robot_options",
-           "add_demonstrator_options", "add_status_options", "add_run_options", "add_credentials_options"]
+           "add_demonstrator_options", "add_status_options", "add_run_options", "add_credentials_options",
+           "add_teacher_options", "add_teach_options"]
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 #: Seconds a role may be missing before the others count it as gone (``--grace``).
@@ -111,3 +112,34 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
                         help="stream every process live to a Rerun viewer: a new one, or the one at URL "
                              "(rerun+http://HOST:PORT/proxy); the .rrd files are written as well")
+
+
+def _add_teaching_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="paper2010",
+                        help="the table: a built-in scenario's name or a scenario file (default %(default)s)")
+    parser.add_argument("--variant", default="default", choices=["default", "paper"], help="the learner variant")
+    parser.add_argument("--port", type=int, default=8080,
+                        help="the page's port on 127.0.0.1 (default %(default)s; 0: any free port)")
+    parser.add_argument("--url-file", default=None, metavar="FILE",
+                        help="also write the page's URL (with its secret token) to FILE, readable by its owner only")
+    _add_seed_option(parser)
+
+
+def add_teacher_options(parser: argparse.ArgumentParser) -> None:
+    add_role_options(parser)
+    _add_teaching_options(parser)
+    parser.add_argument("--session", default=None, metavar="FILE",
+                        help="write the session's data set here (a zip) when teaching ends")
+
+
+def add_teach_options(parser: argparse.ArgumentParser) -> None:
+    _add_teaching_options(parser)
+    parser.add_argument("--out", default="recordings",
+                        help="folder of <run-id>.rrd and <run-id>.session.zip (default %(default)s)")
+    parser.add_argument("--run-id", default=None, help="default: teach-<date>-<time>")
+    parser.add_argument("--timeout", type=float, default=12 * 3600.0,
+                        help="stop after this many seconds (default 12 h)")
+    parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
+                        help="seconds a role may be missing before it counts as gone (default %(default)s)")
+    parser.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
+                        help="stream every process live to a Rerun viewer: a new one, or the one at URL")

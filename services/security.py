@@ -73,6 +73,7 @@ RULES = {
     },
 }
 RULES["teacher"] = {k: [v.replace("demonstrator", "teacher") for v in vs] for k, vs in RULES["demonstrator"].items()}
+RULES["teacher"]["declare_subscriber"].append("robot/state")  # the page draws the robot's path as it moves
 for _rules in RULES.values():  # every role may watch who is alive
     _rules["declare_liveliness_subscriber"] = ["alive/*"]
     _rules["liveliness_query"] = ["alive/*"]

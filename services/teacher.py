@@ -1,0 +1,410 @@
+"""The teacher process: a page in a browser where a person teaches the robot (paper III-A).
+
+The person draws a demonstration on the table with the mouse or a finger
+and says a word into the microphone (or types one for the synthesizer to
+say, or says nothing); the teacher sends it to the learner exactly as the
+demonstrator sends its own (``demo/<id>``, the same message and the same
+checks), then asks it to regroup (``learner/learn``: a teaching learner
+regroups from its last grouping, II-C incremental) and shows the page the
+tasks it found. A reproduction is a scene (``scene/<n>``) and an episode
+(``robot/setup/<n>``); the page draws the robot's path from ``robot/state``
+as it arrives.
+
+The page is served by aiohttp (one library for the HTTP routes, the
+server-sent events of the robot's path, and a client the browser test
+uses) on 127.0.0.1 only. Every request needs the session's secret token
+(in the URL the terminal prints, as Jupyter does, or the
+``X-Imitlang-Token`` header) and a ``Host`` of 127.0.0.1 or localhost;
+anything else is refused before any route, so another local process, or a
+web page the person visits, cannot teach through it. The bus work runs on
+one worker thread, in the order the page asked; a bad input (an empty
+drawing, a sound too long, a broken upload, a refusal by the learner) is a
+400 with the reason, and nothing is kept of it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import binascii
+import hmac
+import json
+import os
+import secrets
+import signal
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from imitlang.control import CHECK_EVERY
+from imitlang.learner import learner_config
+from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeSetup, ExperimentSetup,
+                               LearnRequest, LearnResult, ProtocolError, RobotState, SceneMessage, SelectionMessage,
+                               SoundMessage, Utterance, decode)
+from imitlang.scenario import load_scenario
+from imitlang.speech.sound import Sound
+from imitlang.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand,
+                               environment_of, random_hand_start, random_object, read_wav, silence, table_of)
+
+from .bus import Service, log
+
+ROLE = "teacher"
+TOKEN_HEADER = "X-Imitlang-Token"
+#: Largest request the page may send (a 10 s WAV at 96 kHz in base64 is under 3 MiB).
+MAX_REQUEST_BYTES = 16 * 1024 * 1024
+
+
+class Teacher:
+    """The teaching session over the bus: what the page asks for, one thing at a time.
+
+    Parameters
+    ----------
+    bus : Service
+    scenario : Scenario
+        Its table and demonstrator step; no task of it is used.
+    variant : str
+        The learner variant (``default`` or ``paper``).
+    seed : int
+        Draws the objects, the silences, the synthesizer's voices, and the
+        learner's initial memberships and speech prototypes.
+    deadline : float
+        Seconds a request to the learner or the robot is tried for.
+    """
+
+    def __init__(self, bus: Service, scenario, variant: str, seed: int, deadline: float = 60.0) -> None:
+        self.bus = bus
+        self.scenario = scenario
+        self.variant = variant
+        self.seed = seed
+        self.deadline = deadline
+        self.rng = np.random.default_rng([seed, 7])
+        self.session = TeachingSession()
+        self.ready = False
+        self.learned: LearnResult | None = None
+        self.episode = 0
+        self.moving: int | None = None  # the episode the robot runs now
+        self._synthesizer = None
+
+    # -- what the person says -------------------------------------------------
+    def sound_of(self, said: str, wav: str | None, word: str | None) -> tuple[Sound, str | None]:
+        """The sound the learner hears, and the typed word (a label, or what the synthesizer says)."""
+        word = check_word(word) if word else None
+        if said == "microphone":
+            return read_wav(decode_base64(wav, "the microphone's recording"), "the microphone's recording"), word
+        if said == "synthesizer":
+            if word is None:
+                raise TeachingError("type the word the synthesizer is to say")
+            return self.synthesizer().utterance(word, self.rng), word
+        if said == "nothing":
+            return silence(self.rng), word
+        raise TeachingError(f"said must be 'microphone', 'synthesizer' or 'nothing', not {said!r}")
+
+    def synthesizer(self):
+        if self._synthesizer is None:
+            from imitlang.speech.sources import SynthesizerSource
+
+            self._synthesizer = SynthesizerSource()
+        return self._synthesizer
+
+    # -- the bus ------------------------------------------------------------
+    def start(self, own: list[Sound]) -> dict:
+        """Send the setup and the environment sounds (the person's words, or the synthesizer's)."""
+        if self.ready:
+            raise TeachingError("the learner has its environment sounds already")
+        sounds, settings = environment_of(self.scenario, own, self.rng)
+        setup = ExperimentSetup(seed=self.seed, variant=self.variant, n_demonstrations=0, incremental=True,
+                                teaching=True, encoder=settings,
+                                hearing={"kind": "audio", "source": "teaching", "own_voice": bool(own)})
+        self.bus.state = "sending the environment sounds"
+        self.bus.request(self.bus.keys.learner_setup, setup, Ack, deadline=self.deadline)
+        for i, s in enumerate(sounds):
+            message = SoundMessage(id=f"env-{i:03d}", index=i, sample_rate=s.sample_rate,
+                                   samples=np.asarray(s.wave, float).tolist())
+            self.bus.request(self.bus.keys.sound(message.id), message, Ack, deadline=self.deadline)
+        self.session.environment = list(sounds)
+        self.ready = True
+        self.bus.state = "teaching"
+        log(ROLE, f"sent the setup and {len(sounds)} environment sounds ({'own voice' if own else 'synthesizer'})")
+        return {"environment_sounds": len(sounds), "own_voice": bool(own)}
+
+    def demonstrate(self, points, object_position, sound: Sound, said: str, word: str | None) -> dict:
+        """Send one demonstration and, from the second on, have the learner regroup."""
+        if not self.ready:
+            raise TeachingError("first give the learner its environment sounds (say a few words, or skip)")
+        hand = drawn_hand(points, self.scenario.noise.step)
+        obj = _point(object_position, "the object's position")
+        n = len(self.session.demonstrations)
+        demo_id = f"demo-{n:03d}"
+        message = DemonstrationMessage.from_arrays(demo_id, n, hand, obj, utterance=Utterance.from_sound(sound))
+        self.bus.request(self.bus.keys.demo(demo_id), message, Ack, deadline=self.deadline)
+        self.session.demonstrations.append(TaughtDemonstration(demo_id, hand, np.asarray(points, float), obj, sound,
+                                                               said, word))
+        log(ROLE, f"demonstration {demo_id}: {len(hand)} samples, {said}" + (f" ({word})" if word else ""))
+        if n + 1 >= 2:
+            self.bus.state = "waiting for the grouping"
+            ids = [d.id for d in self.session.demonstrations]
+            self.learned = self.bus.request(self.bus.keys.learner_learn, LearnRequest(demonstration_ids=ids),
+                                            LearnResult, timeout=300.0, deadline=self.deadline + 300.0)
+            self.bus.state = "teaching"
+        return self.state()
+
+    def reproduce(self, hand_start, object_position, sound: Sound) -> dict:
+        """A scene for the learner, then the episode for the robot; the path comes as robot states."""
+        if self.learned is None:
+            raise TeachingError("show the learner at least two demonstrations before asking for a reproduction")
+        if self.moving is not None:
+            raise TeachingError(f"the robot is still reproducing episode {self.moving}; wait until it is over")
+        hand, obj = _point(hand_start, "the hand's start"), _point(object_position, "the object's position")
+        episode = self.episode
+        selection = self.bus.request(
+            self.bus.keys.scene(episode),
+            SceneMessage(episode=episode, hand_start=hand.tolist(), object_position=obj.tolist(),
+                         utterance=Utterance.from_sound(sound)),
+            SelectionMessage, timeout=30.0, deadline=self.deadline)
+        self.bus.request(self.bus.keys.robot_setup(episode),
+                         EpisodeSetup(episode=episode, hand_start=hand.tolist(), object_position=obj.tolist(),
+                                      n_ticks=self.scenario.reproduction_ticks, check_every=CHECK_EVERY),
+                         Ack, deadline=self.deadline)
+        self.episode += 1
+        self.moving = episode
+        log(ROLE, f"episode {episode}: the learner chose task {selection.task} ({selection.framing})")
+        return {"episode": episode, "task": selection.task, "framing": selection.framing,
+                "log_scores": selection.log_scores, "n_ticks": self.scenario.reproduction_ticks}
+
+    def state(self) -> dict:
+        """What the page shows: the demonstrations and the learner's tasks."""
+        demos = [{"id": d.id, "hand": d.hand.tolist(), "object": d.object_position.tolist(), "said": d.said,
+                  "word": d.word} for d in self.session.demonstrations]
+        learned = None
+        if self.learned is not None:
+            learned = {"n_tasks": self.learned.n_tasks, "labels": self.learned.labels,
+                       "tasks": [t.model_dump() for t in self.learned.tasks]}
+        return {"ready": self.ready, "demonstrations": demos, "learned": learned}
+
+    def over(self, episode: int) -> None:
+        """The robot's outcome of ``episode`` arrived."""
+        if self.moving == episode:
+            self.moving = None
+
+    def stop(self, reason: str) -> None:
+        self.bus.put(self.bus.keys.control, Control(command="stop", reason=reason))
+
+
+def decode_base64(text: str | None, what: str) -> bytes:
+    if not text:
+        raise TeachingError(f"{what} is missing")
+    try:
+        return base64.b64decode(text, validate=True)
+    except (binascii.Error, ValueError):
+        raise TeachingError(f"{what} is a broken upload (not base64)") from None
+
+
+def _point(value, what: str) -> np.ndarray:
+    a = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else np.array([np.nan])
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise TeachingError(f"{what} must be two numbers, not {value!r}")
+    return a
+
+
+# -- the web page -------------------------------------------------------------
+def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
+    """The aiohttp application: the page, its API, the robot's path as server-sent events.
+
+    ``port_of()`` is the port the page is served on (for the ``Host`` check).
+    """
+    from aiohttp import web
+
+    worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bus")
+    listeners: set[asyncio.Queue] = set()
+    page = resources.files("imitlang").joinpath("web/teach.html").read_text()
+    scenario = teacher.scenario
+
+    @web.middleware
+    async def guard(request, handler):
+        host = request.headers.get("Host", "")
+        if host not in (f"127.0.0.1:{port_of()}", f"localhost:{port_of()}"):
+            return web.Response(status=403, text=f"refused: Host {host!r} is not this page's\n")
+        given = request.query.get("token") or request.headers.get(TOKEN_HEADER, "")
+        if not hmac.compare_digest(given.encode(), token.encode()):
+            return web.Response(status=403, text="refused: this page needs the token that 'imitlang teach' "
+                                                 "printed in its URL\n")
+        response = await handler(request)
+        response.headers["Referrer-Policy"] = "no-referrer"
+        response.headers["Cache-Control"] = "no-store"
+        return response
+
+    async def on_bus(fn, *args):
+        try:
+            return web.json_response(await asyncio.get_running_loop().run_in_executor(worker, fn, *args))
+        except (TeachingError, ProtocolError, ValueError) as exc:
+            return web.json_response({"error": str(exc)}, status=400)
+        except TimeoutError as exc:
+            return web.json_response({"error": f"the learner or the robot did not answer: {exc}"}, status=503)
+
+    async def body(request) -> dict:
+        try:
+            data = await request.json()
+        except (json.JSONDecodeError, UnicodeDecodeError, ValueError):
+            raise TeachingError("the request is not JSON (a broken upload)") from None
+        if not isinstance(data, dict):
+            raise TeachingError("the request must be a JSON object")
+        return data
+
+    async def index(request):
+        return web.Response(text=page, content_type="text/html")
+
+    async def table(request):
+        rng = teacher.rng
+        return web.json_response({**table_of(scenario), "scenario": scenario.name,
+                                  "object": random_object(scenario, rng).tolist(),
+                                  "hand": random_hand_start(scenario, rng).tolist(), **teacher.state()})
+
+    async def environment(request):
+        try:
+            data = await body(request)
+            own = [read_wav(decode_base64(w, f"word {i + 1}"), f"word {i + 1}")
+                   for i, w in enumerate(data.get("sounds") or [])]
+        except TeachingError as exc:
+            return web.json_response({"error": str(exc)}, status=400)
+        return await on_bus(teacher.start, own)
+
+    async def demonstration(request):
+        try:
+            data = await body(request)
+            drawn_hand(data.get("points"), scenario.noise.step)  # the drawing's problems first: they are seen
+            sound, word = teacher.sound_of(data.get("said", ""), data.get("wav"), data.get("word"))
+        except TeachingError as exc:
+            return web.json_response({"error": str(exc)}, status=400)
+        return await on_bus(teacher.demonstrate, data.get("points"), data.get("object"), sound,
+                            data.get("said"), word)
+
+    async def reproduce(request):
+        try:
+            data = await body(request)
+            sound, _ = teacher.sound_of(data.get("said", ""), data.get("wav"), data.get("word"))
+        except TeachingError as exc:
+            return web.json_response({"error": str(exc)}, status=400)
+        return await on_bus(teacher.reproduce, data.get("hand"), data.get("object"), sound)
+
+    async def next_object(request):
+        return web.json_response({"object": random_object(scenario, teacher.rng).tolist(),
+                                  "hand": random_hand_start(scenario, teacher.rng).tolist()})
+
+    async def events(request):
+        response = web.StreamResponse(headers={"Content-Type": "text/event-stream", "Cache-Control": "no-store"})
+        await response.prepare(request)
+        queue: asyncio.Queue = asyncio.Queue()
+        listeners.add(queue)
+        try:
+            await response.write(b": connected\n\n")
+            while not finish.is_set():
+                try:
+                    event = await asyncio.wait_for(queue.get(), 15.0)
+                except asyncio.TimeoutError:
+                    await response.write(b": keep-alive\n\n")
+                    continue
+                await response.write(f"data: {json.dumps(event)}\n\n".encode())
+        except (ConnectionResetError, asyncio.CancelledError):
+            pass
+        finally:
+            listeners.discard(queue)
+        return response
+
+    async def archive(request):
+        data = await asyncio.get_running_loop().run_in_executor(worker, teacher.session.archive)
+        return web.Response(body=data, content_type="application/zip",
+                            headers={"Content-Disposition": 'attachment; filename="imitlang-session.zip"'})
+
+    async def end(request):
+        finish.set()
+        return web.json_response({"finished": True})
+
+    app = web.Application(middlewares=[guard], client_max_size=MAX_REQUEST_BYTES)
+    app.router.add_get("/", index)
+    app.router.add_get("/api/table", table)
+    app.router.add_get("/api/next", next_object)
+    app.router.add_post("/api/environment", environment)
+    app.router.add_post("/api/demonstration", demonstration)
+    app.router.add_post("/api/reproduce", reproduce)
+    app.router.add_get("/api/events", events)
+    app.router.add_get("/api/session.zip", archive)
+    app.router.add_post("/api/finish", end)
+    app["broadcast"] = lambda event: [q.put_nowait(event) for q in list(listeners)]
+    app["worker"] = worker
+    return app
+
+
+def relay(teacher: Teacher, loop: asyncio.AbstractEventLoop, broadcast, finish: asyncio.Event) -> None:
+    """The bus's robot states and episode outcomes, to every page listening (runs on its own thread)."""
+    bus = teacher.bus
+    while not finish.is_set():
+        item = bus.next(0.2)
+        if item is None or item.payload is None:
+            continue
+        try:
+            if item.key == bus.keys.robot_state:
+                s = decode(RobotState, item.payload)
+                event = {"type": "state", "episode": s.episode, "tick": s.tick, "hand": list(s.hand)}
+            elif item.key.startswith(bus.keys.episode("")):
+                o = decode(EpisodeOutcome, item.payload)
+                teacher.over(o.episode)
+                event = {"type": "outcome", "episode": o.episode, "ticks": o.ticks, "ended_by": o.ended_by,
+                         "path": o.path}
+            else:
+                continue
+        except ProtocolError:
+            continue
+        loop.call_soon_threadsafe(broadcast, event)
+
+
+async def _serve_page(args, teacher: Teacher) -> None:
+    from aiohttp import web
+
+    finish = asyncio.Event()
+    token = secrets.token_urlsafe(24)
+    site_port = {"port": args.port}
+    app = make_app(teacher, token, lambda: site_port["port"], finish)
+    runner = web.AppRunner(app, access_log=None)
+    await runner.setup()
+    site = web.TCPSite(runner, "127.0.0.1", args.port)
+    await site.start()
+    site_port["port"] = site._server.sockets[0].getsockname()[1]
+    url = f"http://127.0.0.1:{site_port['port']}/?token={token}"
+    print(f"[teacher] the teaching page: {url}", flush=True)
+    if args.url_file:  # for a program that starts the page (mode 600: the token is a secret)
+        fd = os.open(args.url_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(url + "\n")
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, finish.set)
+    threading.Thread(target=relay, args=(teacher, loop, app["broadcast"], finish), daemon=True).start()
+    try:
+        await asyncio.wait_for(finish.wait(), args.lifetime)
+    except asyncio.TimeoutError:
+        log(ROLE, f"lifetime of {args.lifetime} s over; stopping")
+    await runner.cleanup()
+    app["worker"].shutdown(wait=True)
+
+
+def serve(args) -> int:
+    """Run the teacher role: the page, until the person finishes or the process is stopped."""
+    scenario = load_scenario(args.scenario)
+    learner_config(args.variant)  # an unknown variant is an error now, not at the first demonstration
+    with Service(ROLE, args.run_id, args.connect, 30000, args.auth) as bus:
+        bus.subscribe(bus.keys.robot_state)
+        bus.subscribe(bus.keys.episode())
+        teacher = Teacher(bus, scenario, args.variant, args.seed, deadline=args.grace + 30.0)
+        bus.state = "waiting for the person"
+        log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
+        asyncio.run(_serve_page(args, teacher))
+        if args.session:
+            Path(args.session).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.session).write_bytes(teacher.session.archive())
+            log(ROLE, f"wrote the session's data set to {args.session}")
+        teacher.stop("the person finished teaching")
+    log(ROLE, "stopped")
+    return 0
