@@ -39,8 +39,8 @@ from .recorded import resample_path
 from .scenario import Region, Scenario
 from .speech.sound import Sound, make_silence
 
-__all__ = ["TeachingError", "table_of", "drawn_hand", "read_wav", "silence", "environment_of", "TaughtDemonstration",
-           "TeachingSession"]
+__all__ = ["TeachingError", "table_of", "random_object", "random_hand_start", "drawn_hand", "read_wav", "silence",
+           "check_word", "environment_of", "TaughtDemonstration", "TeachingSession"]
 
 #: The shortest drawing taken as a demonstration, in demonstrator steps of arc length.
 MIN_DRAWN_STEPS = 10
@@ -55,12 +55,12 @@ def _box(region: Region) -> dict:
     return {"x": list(region.x), "y": list(region.y)}
 
 
-def table_of(scenario: Scenario, margin: float = 0.5) -> dict:
+def table_of(scenario: Scenario, margin: float = 0.3) -> dict:
     """What the page draws: the table's extent, the hand's start region, the object regions.
 
     The extent holds every region of the scenario and every task's shape
-    (its centre, plus its size, around the farthest object for an
-    object-framed task), with ``margin`` around.
+    (its centre give or take its size, for an object-framed task around
+    every object of its region), with ``margin`` around.
 
     Returns
     -------
@@ -74,7 +74,7 @@ def table_of(scenario: Scenario, margin: float = 0.5) -> dict:
     xs = [v for r in regions for v in r.x]
     ys = [v for r in regions for v in r.y]
     for task in scenario.tasks:
-        reach = 2 * task.size
+        reach = task.size
         if task.frame == "object":
             xs += [task.object_region.x[0] + task.center[0] - reach, task.object_region.x[1] + task.center[0] + reach]
             ys += [task.object_region.y[0] + task.center[1] - reach, task.object_region.y[1] + task.center[1] + reach]
@@ -235,8 +235,12 @@ class TaughtDemonstration:
 
 @dataclass
 class TeachingSession:
-    """What a person taught: the environment sounds and the demonstrations, in arrival order."""
+    """What a person taught: the environment sounds and the demonstrations, in arrival order.
 
+    ``step`` is the arc length between two hand samples (:func:`drawn_hand`'s).
+    """
+
+    step: float
     environment: list[Sound] = field(default_factory=list)
     demonstrations: list[TaughtDemonstration] = field(default_factory=list)
 
@@ -247,25 +251,23 @@ class TeachingSession:
         (the capture's times, resampled to the hand's samples), ``object_000``
         and, where a word was typed, ``label_000`` for every demonstration (a
         label is given for all or none: :mod:`imitlang.recorded` reads it so).
-        ``speech/<word>/<id>.wav`` are the utterances of a typed word (one
-        folder per word, the layout ``--speech-dir`` reads),
+        ``speech/<word>/teacher_nohash_<n>.wav`` are the utterances of a typed
+        word (one folder per word, speaker "teacher": the Speech Commands
+        layout ``--speech-dir`` reads),
         ``unnamed/<id>.wav`` the others, ``environment/<n>.wav`` the sounds
         the prototypes were learned from; ``session.json`` lists it all.
         """
-        import soundfile
-
         arrays, listing = {}, []
         labelled = all(d.word for d in self.demonstrations)
         for i, d in enumerate(self.demonstrations):
             arrays[f"demo_{i:03d}"] = d.hand
             arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(d.drawn[:, :2], axis=0), axis=1))])
-            hand_arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(d.hand, axis=0), axis=1))])
-            arrays[f"time_{i:03d}"] = np.interp(hand_arc, arc, d.drawn[:, 2])
+            arrays[f"time_{i:03d}"] = np.interp(self.step * np.arange(len(d.hand)), arc, d.drawn[:, 2])
             arrays[f"object_{i:03d}"] = d.object_position
             if labelled:
                 arrays[f"label_{i:03d}"] = np.array(d.word)
-            folder = f"speech/{d.word}" if d.word else "unnamed"
-            listing.append({"id": d.id, "said": d.said, "word": d.word, "wav": f"{folder}/{d.id}.wav",
+            wav = f"speech/{d.word}/teacher_nohash_{i}.wav" if d.word else f"unnamed/{d.id}.wav"
+            listing.append({"id": d.id, "said": d.said, "word": d.word, "wav": wav,
                             "object_position": d.object_position.tolist(), "samples": len(d.hand)})
         out = io.BytesIO()
         with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zf:

@@ -196,6 +196,20 @@ class Supervisor:
             print(f"[launcher] the {name} exited ({proc.returncode}); starting it again", file=sys.stderr, flush=True)
             self.spawn(name, self.argv[name], recorded=name != "router")
 
+    def supervise(self, name: str, timeout: float) -> int | None:
+        """Wait for ``name`` to exit, starting failed supervised processes again meanwhile.
+
+        Returns its exit status, or None when it still runs after ``timeout`` seconds.
+        """
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                return self.procs[name].wait(0.5)
+            except subprocess.TimeoutExpired:
+                if time.monotonic() > deadline:
+                    return None
+                self.restart_exited()
+
     def parts(self) -> list[Path]:
         return sorted(self.parts_dir.glob("*.rrd"))
 
@@ -222,6 +236,36 @@ def live_viewer(viewer: str | None, env: dict) -> str | None:
     return f"rerun+http://127.0.0.1:{port}/proxy"
 
 
+def _raise_interrupt(*_) -> None:
+    """SIGTERM handler of the launchers: handled as Ctrl-C, so that their ``finally`` stops the processes."""
+    raise KeyboardInterrupt("terminated")
+
+
+def start_bus(runner: Supervisor, auth: Path, run_id: str, lifetime: float, grace: float, viewer: str | None,
+              framings: tuple[str, ...]) -> list[str]:
+    """Start the router on 127.0.0.1 and a free port (and the live viewer, if asked for).
+
+    Returns the options every role is started with: the router, the run,
+    the lifetime, the credentials, the grace period, the viewer.
+    """
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    runner.spawn("router", ["--listen", endpoint, "--auth", str(auth), "--lifetime", str(lifetime + 60)],
+                 recorded=False)
+    wait_for_port(port, 15.0)
+    print(f"[launcher] run {run_id}: router on {endpoint}", flush=True)
+    common = ["--connect", endpoint, "--run", run_id, "--lifetime", str(lifetime + 30), "--auth", str(auth),
+              "--grace", str(grace)]
+    url = live_viewer(viewer, runner.env)
+    if url is not None:
+        from imitlang.recording import send_blueprint
+
+        send_blueprint(url, run_id, framings)
+        common += ["--viewer", url]
+        print(f"[launcher] streaming live to the Rerun viewer at {url}", flush=True)
+    return common
+
+
 def serve(args) -> int:
     """Run the distributed experiment; returns the exit code.
 
@@ -246,46 +290,21 @@ def serve(args) -> int:
     write_credentials(auth)
     rrd, results = out_dir / f"{run_id}.rrd", out_dir / f"{run_id}.json"
     results.unlink(missing_ok=True)
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
     env = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONUNBUFFERED": "1"}
     stdout = subprocess.DEVNULL if getattr(args, "quiet", False) else None
     runner = Supervisor(env, stdout, parts_dir)
     started = time.monotonic()
     timeout = float(args.timeout)
-
-    def on_term(*_):  # so that the finally below kills the group
-        raise KeyboardInterrupt("terminated")
-
-    previous = signal.signal(signal.SIGTERM, on_term)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        runner.spawn("router", ["--listen", endpoint, "--auth", str(auth), "--lifetime", str(timeout + 60)],
-                     recorded=False)
-        wait_for_port(port, 15.0)
-        print(f"[launcher] run {run_id}: router on {endpoint}", flush=True)
-        common = ["--connect", endpoint, "--run", run_id, "--lifetime", str(timeout + 30), "--auth", str(auth),
-                  "--grace", str(args.grace)]
-        viewer = live_viewer(args.viewer, env)
-        if viewer is not None:
-            from imitlang.recording import send_blueprint
-
-            send_blueprint(viewer, run_id, framings_for(args))
-            common += ["--viewer", viewer]
-            print(f"[launcher] streaming live to the Rerun viewer at {viewer}", flush=True)
+        common = start_bus(runner, auth, run_id, timeout, args.grace, args.viewer, framings_for(args))
         runner.spawn("learner", [*common, "--data-dir", str(data_dir / "learner")])
         runner.spawn("robot", common)
         runner.spawn("demonstrator", [*common, "--json", str(results), *_experiment_argv(args)])
-        demonstrator = runner.procs["demonstrator"]
-        code = None
-        while code is None:
-            try:
-                code = demonstrator.wait(0.5)
-            except subprocess.TimeoutExpired:
-                if time.monotonic() - started > timeout:
-                    print(f"[launcher] the run took more than {timeout} s; stopping it", file=sys.stderr, flush=True)
-                    code = 124
-                    break
-                runner.restart_exited()
+        code = runner.supervise("demonstrator", timeout - (time.monotonic() - started))
+        if code is None:
+            print(f"[launcher] the run took more than {timeout} s; stopping it", file=sys.stderr, flush=True)
+            code = 124
         workers = {k: v for k, v in runner.procs.items() if k != "router"}
         _stop(workers, None, 20.0)
         runner.procs["router"].send_signal(signal.SIGTERM)
@@ -352,29 +371,12 @@ def teach(args) -> int:
     auth = data_dir / "auth"
     write_credentials(auth)
     rrd, session = out_dir / f"{run_id}.rrd", out_dir / f"{run_id}.session.zip"
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
     env = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONUNBUFFERED": "1"}
     runner = Supervisor(env, None, parts_dir)
     lifetime = float(args.timeout)
-
-    def on_term(*_):
-        raise KeyboardInterrupt("terminated")
-
-    previous = signal.signal(signal.SIGTERM, on_term)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        runner.spawn("router", ["--listen", endpoint, "--auth", str(auth), "--lifetime", str(lifetime + 60)],
-                     recorded=False)
-        wait_for_port(port, 15.0)
-        common = ["--connect", endpoint, "--run", run_id, "--lifetime", str(lifetime + 30), "--auth", str(auth),
-                  "--grace", str(args.grace)]
-        viewer = live_viewer(args.viewer, env)
-        if viewer is not None:
-            from imitlang.recording import send_blueprint
-
-            send_blueprint(viewer, run_id, framings)
-            common += ["--viewer", viewer]
-            print(f"[launcher] streaming live to the Rerun viewer at {viewer}", flush=True)
+        common = start_bus(runner, auth, run_id, lifetime, args.grace, args.viewer, framings)
         runner.spawn("learner", [*common, "--data-dir", str(data_dir / "learner")])
         runner.spawn("robot", common)
         teacher_argv = [*common, "--scenario", str(args.scenario), "--variant", args.variant, "--seed", str(args.seed),
@@ -382,18 +384,11 @@ def teach(args) -> int:
         if args.url_file:
             teacher_argv += ["--url-file", str(Path(args.url_file).resolve())]
         runner.spawn("teacher", teacher_argv, recorded=False)
-        teacher = runner.procs["teacher"]
-        started = time.monotonic()
-        code = None
-        while code is None:
-            try:
-                code = teacher.wait(0.5)
-            except subprocess.TimeoutExpired:
-                if time.monotonic() - started > lifetime:
-                    print(f"[launcher] teaching went on for {lifetime:g} s; stopping", file=sys.stderr, flush=True)
-                    teacher.send_signal(signal.SIGTERM)
-                    code = teacher.wait(30)
-                runner.restart_exited()
+        code = runner.supervise("teacher", lifetime)
+        if code is None:
+            print(f"[launcher] teaching went on for {lifetime:g} s; stopping", file=sys.stderr, flush=True)
+            runner.procs["teacher"].send_signal(signal.SIGTERM)
+            code = runner.procs["teacher"].wait(30)
     except KeyboardInterrupt:
         teacher = runner.procs.get("teacher")
         if teacher is None:

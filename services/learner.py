@@ -14,7 +14,10 @@ utterance of a demonstration or a scene into its speech vector. Only the
 oracle ablation sends vectors instead.
 
 It accepts only what the setup announced (the ids of the sounds and
-demonstrations, the number of scenes); a second message under an id it
+demonstrations, the number of scenes), or, when a person teaches
+(``teaching`` in the setup, ``imitlang teach``), what comes in order, and
+then regroups at each learn request from its last grouping (II-C,
+incremental); a second message under an id it
 holds is accepted if identical (a resend) and refused otherwise; every
 refusal is an ``error/learner`` message and counted in its status. With
 ``--data-dir`` it stores each accepted message before acknowledging it and,

@@ -13,7 +13,8 @@ The rules, per role (keys under ``imitlang/<any run>/``):
 
 * demonstrator: sends the setup, sounds, demonstrations, learn requests,
   scenes, episode setups and ``control``; asks for outcomes and status;
-* teacher: the same as the demonstrator (a person teaching through the page);
+* teacher: the same as the demonstrator (a person teaching through the
+  page), and it may subscribe to robot states, to draw the robot's path;
 * learner: answers what the demonstrator sends; the only one that may
   publish robot commands;
 * robot: answers episode setups and outcome requests; the only one that may

@@ -81,7 +81,7 @@ class Teacher:
         self.seed = seed
         self.deadline = deadline
         self.rng = np.random.default_rng([seed, 7])
-        self.session = TeachingSession()
+        self.session = TeachingSession(scenario.noise.step)
         self.ready = False
         self.learned: LearnResult | None = None
         self.episode = 0
@@ -130,12 +130,17 @@ class Teacher:
         log(ROLE, f"sent the setup and {len(sounds)} environment sounds ({'own voice' if own else 'synthesizer'})")
         return {"environment_sounds": len(sounds), "own_voice": bool(own)}
 
-    def demonstrate(self, points, object_position, sound: Sound, said: str, word: str | None) -> dict:
-        """Send one demonstration and, from the second on, have the learner regroup."""
+    def demonstrate(self, points, object_position, said: str, wav: str | None, word: str | None) -> dict:
+        """Send one demonstration and, from the second on, have the learner regroup.
+
+        ``points`` (n, 3) are the drawing's x, y and t; ``said``, ``wav`` and
+        ``word`` what the person said (:meth:`sound_of`).
+        """
+        hand = drawn_hand(points, self.scenario.noise.step)  # the drawing's problems first: they are seen
         if not self.ready:
             raise TeachingError("first give the learner its environment sounds (say a few words, or skip)")
-        hand = drawn_hand(points, self.scenario.noise.step)
         obj = _point(object_position, "the object's position")
+        sound, word = self.sound_of(said, wav, word)
         n = len(self.session.demonstrations)
         demo_id = f"demo-{n:03d}"
         message = DemonstrationMessage.from_arrays(demo_id, n, hand, obj, utterance=Utterance.from_sound(sound))
@@ -151,13 +156,14 @@ class Teacher:
             self.bus.state = "teaching"
         return self.state()
 
-    def reproduce(self, hand_start, object_position, sound: Sound) -> dict:
+    def reproduce(self, hand_start, object_position, said: str, wav: str | None, word: str | None) -> dict:
         """A scene for the learner, then the episode for the robot; the path comes as robot states."""
         if self.learned is None:
             raise TeachingError("show the learner at least two demonstrations before asking for a reproduction")
         if self.moving is not None:
             raise TeachingError(f"the robot is still reproducing episode {self.moving}; wait until it is over")
         hand, obj = _point(hand_start, "the hand's start"), _point(object_position, "the object's position")
+        sound, _ = self.sound_of(said, wav, word)
         episode = self.episode
         selection = self.bus.request(
             self.bus.keys.scene(episode),
@@ -174,6 +180,15 @@ class Teacher:
         return {"episode": episode, "task": selection.task, "framing": selection.framing,
                 "log_scores": selection.log_scores, "n_ticks": self.scenario.reproduction_ticks}
 
+    def placement(self) -> dict:
+        """A new random object and hand start for the next demonstration."""
+        return {"object": random_object(self.scenario, self.rng).tolist(),
+                "hand": random_hand_start(self.scenario, self.rng).tolist()}
+
+    def table(self) -> dict:
+        """The table, a placement and the state: what the page starts from."""
+        return {**table_of(self.scenario), "scenario": self.scenario.name, **self.placement(), **self.state()}
+
     def state(self) -> dict:
         """What the page shows: the demonstrations and the learner's tasks."""
         demos = [{"id": d.id, "hand": d.hand.tolist(), "object": d.object_position.tolist(), "said": d.said,
@@ -182,7 +197,7 @@ class Teacher:
         if self.learned is not None:
             learned = {"n_tasks": self.learned.n_tasks, "labels": self.learned.labels,
                        "tasks": [t.model_dump() for t in self.learned.tasks]}
-        return {"ready": self.ready, "demonstrations": demos, "learned": learned}
+        return {"ready": self.ready, "demonstrations": demos, "learned": learned, "moving": self.moving}
 
     def over(self, episode: int) -> None:
         """The robot's outcome of ``episode`` arrived."""
@@ -220,8 +235,6 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
     worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bus")
     listeners: set[asyncio.Queue] = set()
     page = resources.files("imitlang").joinpath("web/teach.html").read_text()
-    scenario = teacher.scenario
-
     @web.middleware
     async def guard(request, handler):
         host = request.headers.get("Host", "")
@@ -257,10 +270,7 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
         return web.Response(text=page, content_type="text/html")
 
     async def table(request):
-        rng = teacher.rng
-        return web.json_response({**table_of(scenario), "scenario": scenario.name,
-                                  "object": random_object(scenario, rng).tolist(),
-                                  "hand": random_hand_start(scenario, rng).tolist(), **teacher.state()})
+        return await on_bus(teacher.table)
 
     async def environment(request):
         try:
@@ -274,24 +284,24 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
     async def demonstration(request):
         try:
             data = await body(request)
-            drawn_hand(data.get("points"), scenario.noise.step)  # the drawing's problems first: they are seen
-            sound, word = teacher.sound_of(data.get("said", ""), data.get("wav"), data.get("word"))
         except TeachingError as exc:
             return web.json_response({"error": str(exc)}, status=400)
-        return await on_bus(teacher.demonstrate, data.get("points"), data.get("object"), sound,
-                            data.get("said"), word)
+        return await on_bus(teacher.demonstrate, data.get("points"), data.get("object"), data.get("said", ""),
+                            data.get("wav"), data.get("word"))
 
     async def reproduce(request):
         try:
             data = await body(request)
-            sound, _ = teacher.sound_of(data.get("said", ""), data.get("wav"), data.get("word"))
         except TeachingError as exc:
             return web.json_response({"error": str(exc)}, status=400)
-        return await on_bus(teacher.reproduce, data.get("hand"), data.get("object"), sound)
+        return await on_bus(teacher.reproduce, data.get("hand"), data.get("object"), data.get("said", ""),
+                            data.get("wav"), data.get("word"))
+
+    async def state(request):
+        return await on_bus(teacher.state)
 
     async def next_object(request):
-        return web.json_response({"object": random_object(scenario, teacher.rng).tolist(),
-                                  "hand": random_hand_start(scenario, teacher.rng).tolist()})
+        return await on_bus(teacher.placement)
 
     async def events(request):
         response = web.StreamResponse(headers={"Content-Type": "text/event-stream", "Cache-Control": "no-store"})
@@ -325,6 +335,7 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
     app = web.Application(middlewares=[guard], client_max_size=MAX_REQUEST_BYTES)
     app.router.add_get("/", index)
     app.router.add_get("/api/table", table)
+    app.router.add_get("/api/state", state)
     app.router.add_get("/api/next", next_object)
     app.router.add_post("/api/environment", environment)
     app.router.add_post("/api/demonstration", demonstration)
@@ -369,9 +380,8 @@ async def _serve_page(args, teacher: Teacher) -> None:
     app = make_app(teacher, token, lambda: site_port["port"], finish)
     runner = web.AppRunner(app, access_log=None)
     await runner.setup()
-    site = web.TCPSite(runner, "127.0.0.1", args.port)
-    await site.start()
-    site_port["port"] = site._server.sockets[0].getsockname()[1]
+    await web.TCPSite(runner, "127.0.0.1", args.port).start()
+    site_port["port"] = runner.addresses[0][1]
     url = f"http://127.0.0.1:{site_port['port']}/?token={token}"
     print(f"[teacher] the teaching page: {url}", flush=True)
     if args.url_file:  # for a program that starts the page (mode 600: the token is a secret)

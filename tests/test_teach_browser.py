@@ -21,12 +21,14 @@ import asyncio
 import io
 import json
 import os
+import time
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from browser import CHROMIUM, Chromium
+from browser import CHROMIUM, BrowserError, Chromium
 from teach_session import TeachSession
 
 pytestmark = [pytest.mark.integration,
@@ -92,7 +94,22 @@ async def reproduce(browser, said: str, hand=(0.0, -1.4)) -> dict:
                                   "choice: document.getElementById('choice').textContent})")
 
 
-async def teach_in_browser(session: TeachSession, microphone, screenshot) -> dict:
+async def download(browser, folder) -> Path:
+    """Click the page's download link; the file the browser saved."""
+    folder.mkdir()
+    try:
+        await browser.send("Browser.setDownloadBehavior", behavior="allow", downloadPath=str(folder))
+    except BrowserError:
+        await browser.send("Page.setDownloadBehavior", behavior="allow", downloadPath=str(folder))
+    await browser.click("#download")
+    deadline = time.monotonic() + 60
+    while not [f for f in folder.glob("*.zip")]:
+        assert time.monotonic() < deadline, list(folder.iterdir())
+        await asyncio.sleep(0.2)
+    return next(folder.glob("*.zip"))
+
+
+async def teach_in_browser(session: TeachSession, microphone, screenshot, downloads) -> dict:
     async with Chromium(fake_microphone=microphone) as browser:
         await browser.navigate(session.url)
         await browser.wait_for("window.teaching && teaching.table", 60, "the page to load")
@@ -121,9 +138,10 @@ async def teach_in_browser(session: TeachSession, microphone, screenshot) -> dic
         spoken = await reproduce(browser, "#said-mic")
         typed = await reproduce(browser, "#said-synth")
         await browser.screenshot(screenshot)
+        downloaded = await download(browser, downloads)
         await browser.click("#finish")
         return {"refused": refused, "learned": learned, "spoken": spoken, "typed": typed,
-                "console": browser.console}
+                "downloaded": downloaded, "console": browser.console}
 
 
 def test_a_person_teaches_two_tasks_in_the_browser(tmp_path):
@@ -132,7 +150,8 @@ def test_a_person_teaches_two_tasks_in_the_browser(tmp_path):
     screenshot = os.environ.get("IMITLANG_SCREENSHOT") or str(tmp_path / "teach.png")
     session = TeachSession(tmp_path / "out")
     try:
-        seen = asyncio.run(asyncio.wait_for(teach_in_browser(session, microphone, screenshot), 600))
+        seen = asyncio.run(asyncio.wait_for(
+            teach_in_browser(session, microphone, screenshot, tmp_path / "downloads"), 600))
         assert session.finish(120) == 0, session.output()
     finally:
         session.close()
@@ -144,6 +163,9 @@ def test_a_person_teaches_two_tasks_in_the_browser(tmp_path):
     assert learned["n_tasks"] == 2, (learned, session.output())
     assert len(set(labels[:3])) == 1 and len(set(labels[3:])) == 1 and labels[0] != labels[3], labels
     assert seen["learned"]["shown"] == 2 and seen["learned"]["summary"].startswith("2 task(s)")
+    tasks = {t["index"]: t for t in learned["tasks"]}
+    assert tasks[labels[0]]["framing"] == "object" and tasks[labels[3]]["framing"] == "absolute", tasks
+    assert all(t["speech_triggers"] for t in tasks.values()), tasks
 
     for said, members in ((seen["spoken"], labels[0]), (seen["typed"], labels[3])):
         assert said["selection"]["task"] == members, (said, labels)
@@ -153,9 +175,12 @@ def test_a_person_teaches_two_tasks_in_the_browser(tmp_path):
     assert os.path.getsize(screenshot) > 20_000
     out = tmp_path / "out"
     assert (out / "taught.rrd").stat().st_size > 0
-    with zipfile.ZipFile(out / "taught.session.zip") as zf:
+    with zipfile.ZipFile(out / "taught.session.zip") as zf, zipfile.ZipFile(seen["downloaded"]) as got:
         names = zf.namelist()
         npz = np.load(io.BytesIO(zf.read("session.npz")))
+        assert got.namelist() == names
+        downloaded = np.load(io.BytesIO(got.read("session.npz")))
+        assert all(np.array_equal(downloaded[k], npz[k]) for k in npz.files)
     assert sum(n.startswith("speech/flower/") for n in names) == 3
     assert sum(n.startswith("speech/point/") for n in names) == 3
     assert [str(npz[f"label_{i:03d}"]) for i in range(6)] == ["flower"] * 3 + ["point"] * 3

@@ -1,0 +1,87 @@
+"""``imitlang teach`` over HTTP, without a browser: the token, the Host, bad input (issue 15, item 2).
+
+The real processes run (router, learner, robot, teacher); requests come from
+this test as another local process would send them.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import urllib.request
+
+import numpy as np
+import pytest
+import soundfile
+
+from teach_session import TeachSession
+
+pytestmark = pytest.mark.integration
+
+
+def wav_base64(seconds: float, rate: int = 8000) -> str:
+    buffer = io.BytesIO()
+    soundfile.write(buffer, np.zeros(int(seconds * rate), np.float32), rate, format="WAV", subtype="PCM_16")
+    return base64.b64encode(buffer.getvalue()).decode()
+
+
+def circle(centre, radius=0.5, laps=2.2, n=150):
+    s = np.linspace(0, 2 * np.pi * laps, n)
+    return np.c_[centre[0] + radius * np.cos(s), centre[1] + radius * np.sin(s), np.linspace(0, 2, n)].tolist()
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    s = TeachSession(tmp_path_factory.mktemp("teach"))
+    yield s
+    s.close()
+
+
+def test_the_page_is_served_only_with_its_token_and_only_as_127_0_0_1(session):
+    assert session.base.startswith("http://127.0.0.1:")
+    for token in ("", "wrong", session.token[:-1]):
+        status, text = session.call("/", token=token)
+        assert status == 403 and "token" in text and session.token not in text
+    status, text = session.call("/api/table", token="")
+    assert status == 403
+    request = urllib.request.Request(session.base + "/?token=" + session.token, headers={"Host": "attacker.example"})
+    with pytest.raises(urllib.error.HTTPError) as refused:
+        urllib.request.urlopen(request, timeout=30)
+    assert refused.value.code == 403
+    status, page = session.call("/?token=" + session.token, token="")
+    assert status == 200 and "<canvas" in page and session.token not in page
+
+
+def test_bad_input_gets_its_reason_and_changes_nothing(session):
+    obj = [0.0, 1.5]
+    status, answer = session.call("/api/demonstration", {"said": "nothing", "points": circle(obj), "object": obj})
+    assert status == 400 and "environment sounds" in answer["error"]
+    status, answer = session.call("/api/environment", {"sounds": []})
+    assert status == 200 and answer["environment_sounds"] > 0, answer
+
+    bad = [
+        ({"raw": b"{not json"}, "not JSON"),
+        ({"body": ["a", "list"]}, "JSON object"),
+        ({"body": {"said": "nothing", "points": [], "object": obj}}, "empty"),
+        ({"body": {"said": "microphone", "wav": "%%%", "points": circle(obj), "object": obj}}, "broken upload"),
+        ({"body": {"said": "microphone", "wav": base64.b64encode(b"RIFFxxxxWAVE").decode(), "points": circle(obj),
+                   "object": obj}}, "not a sound file"),
+        ({"body": {"said": "microphone", "wav": wav_base64(11.0), "points": circle(obj), "object": obj}},
+         "at most 10 s"),
+        ({"body": {"said": "synthesizer", "points": circle(obj), "object": obj}}, "type the word"),
+        ({"body": {"said": "nothing", "points": circle(obj), "object": "here"}}, "object's position"),
+        ({"body": {"said": "shouting", "points": circle(obj), "object": obj}}, "said must be"),
+    ]
+    for request, reason in bad:
+        status, answer = session.call("/api/demonstration", request.get("body"), raw=request.get("raw"))
+        assert status == 400 and reason in answer["error"], (request, answer)
+    status, answer = session.call("/api/reproduce", {"said": "nothing", "hand": [0, -1.4], "object": obj})
+    assert status == 400 and "at least two demonstrations" in answer["error"]
+    status, state = session.call("/api/state")
+    assert state["demonstrations"] == [] and state["learned"] is None
+
+    status, answer = session.call("/api/demonstration", {"said": "nothing", "points": circle(obj), "object": obj})
+    assert status == 200 and [d["id"] for d in answer["demonstrations"]] == ["demo-000"]
+    status, answer = session.call("/api/demonstration", {"said": "synthesizer", "word": "flower",
+                                                         "points": circle([0.5, 1.2]), "object": [0.5, 1.2]})
+    assert status == 200 and answer["learned"]["n_tasks"] >= 1 and len(answer["learned"]["labels"]) == 2

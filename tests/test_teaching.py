@@ -1,0 +1,109 @@
+"""The teaching page's pieces that are neither web nor bus (imitlang.teaching)."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+
+import numpy as np
+import pytest
+import soundfile
+
+from imitlang.dataset import make_demonstrations
+from imitlang.hearing import OracleHearing
+from imitlang.random_scenario import random_scenario
+from imitlang.recorded import read_demonstrations
+from imitlang.scenario import load_scenario
+from imitlang.seeds import SeedStreams
+from imitlang.speech.sound import Sound
+from imitlang.speech.sources import WavDirectorySource
+from imitlang.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand,
+                               random_hand_start, random_object, read_wav, table_of)
+
+
+def wav_bytes(wave, rate, channels=1) -> bytes:
+    buffer = io.BytesIO()
+    data = np.repeat(np.asarray(wave, np.float32)[:, None], channels, axis=1) if channels > 1 else wave
+    soundfile.write(buffer, data, rate, format="WAV", subtype="PCM_16")
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_table_holds_every_demonstration_of_random_task_sets(seed):
+    scenario = random_scenario(int(np.random.default_rng(seed).integers(2, 7)), np.random.default_rng(seed))
+    extent = table_of(scenario)["extent"]
+    demos, _ = make_demonstrations(scenario, OracleHearing(scenario.trigger_words), SeedStreams.from_seed(seed))
+    hand = np.vstack([d.positions for d in demos])
+    inside = ((hand[:, 0] > extent["x"][0]) & (hand[:, 0] < extent["x"][1])
+              & (hand[:, 1] > extent["y"][0]) & (hand[:, 1] < extent["y"][1]))
+    assert inside.mean() > 0.99
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        obj, start = random_object(scenario, rng), random_hand_start(scenario, rng)
+        assert any(r["x"][0] <= obj[0] <= r["x"][1] and r["y"][0] <= obj[1] <= r["y"][1]
+                   for r in table_of(scenario)["object_regions"])
+        assert scenario.hand_start.x[0] <= start[0] <= scenario.hand_start.x[1]
+
+
+def test_a_drawing_becomes_equal_steps_of_the_demonstrators_step_whatever_its_speed():
+    step = load_scenario("paper2010").noise.step
+    s = np.linspace(0, 4 * np.pi, 300) ** 1.7 / (4 * np.pi) ** 0.7  # speeding up, as a hand does
+    t = np.sort(np.random.default_rng(0).uniform(0, 3, 300))
+    points = np.c_[0.5 * np.cos(s), 0.5 * np.sin(s) + 1.0, t]
+    hand = drawn_hand(points, step)
+    steps = np.linalg.norm(np.diff(hand, axis=0), axis=1)
+    assert np.allclose(steps[:-1], step, rtol=0.05)  # the chord of a step of arc
+    assert np.allclose(hand[0], points[0, :2]) and np.linalg.norm(hand[-1] - points[-1, :2]) < step
+    assert len(hand) == pytest.approx(2 * 2 * np.pi * 0.5 / step, rel=0.02)
+
+
+@pytest.mark.parametrize("points, problem", [
+    ([], "empty"), ([[0, 0, 0]], "empty"), ([[0, 0], [1, 1]], "empty"),
+    ([[0, 0, 0], [np.nan, 1, 1], [1, 1, 2]], "not numbers"),
+    ([[0, 0, 1], [1, 0, 0.5], [2, 0, 2]], "backwards"),
+    ([[0, 0, 0], [0.05, 0, 0.1], [0.1, 0, 0.2]], "too short"),
+])
+def test_a_drawing_that_is_no_demonstration_is_refused_with_the_reason(points, problem):
+    with pytest.raises(TeachingError, match=problem):
+        drawn_hand(points, 0.03)
+
+
+def test_a_recorded_word_is_read_in_any_rate_and_channels_and_bad_ones_are_refused():
+    t = np.arange(44100) / 44100
+    sound = read_wav(wav_bytes(0.3 * np.sin(2 * np.pi * 440 * t), 44100, channels=2))
+    assert sound.sample_rate == 44100 and sound.wave.shape == (44100,)
+    assert np.max(np.abs(sound.wave)) == pytest.approx(0.3, abs=0.01)
+    with pytest.raises(TeachingError, match="the recording is not a sound file"):
+        read_wav(b"RIFF....not a wav at all")
+    with pytest.raises(TeachingError, match="at most 10 s"):
+        read_wav(wav_bytes(np.zeros(8000 * 11), 8000))
+    with pytest.raises(TeachingError, match="empty"):
+        read_wav(wav_bytes(np.zeros(0), 8000))
+
+
+@pytest.mark.parametrize("word", ["", "  ", "<script>", "a" * 41, "fl/ower"])
+def test_a_typed_word_that_cannot_name_a_folder_is_refused(word):
+    with pytest.raises(TeachingError):
+        check_word(word)
+
+
+def test_the_session_is_a_data_set_that_group_and_speech_dir_read(tmp_path):
+    rng = np.random.default_rng(1)
+    session = TeachingSession(0.03, environment=[Sound(rng.normal(0, 0.1, 8000).astype(np.float32), 16000)] * 3)
+    for i, word in enumerate(["flower", "flower", "point"]):
+        drawn = np.c_[rng.normal(size=(40, 2)).cumsum(axis=0), np.linspace(0, 2, 40)]
+        hand = drawn_hand(drawn, 0.03)
+        sound = Sound(rng.normal(0, 0.1, 4000).astype(np.float32), 16000)
+        session.demonstrations.append(TaughtDemonstration(f"demo-{i:03d}", hand, drawn, rng.normal(size=2), sound,
+                                                          "microphone", word))
+    with zipfile.ZipFile(io.BytesIO(session.archive())) as zf:
+        zf.extractall(tmp_path)
+    read = read_demonstrations(tmp_path / "session.npz")
+    assert read.labels == ["flower", "flower", "point"]
+    for got, taught in zip(read.positions, session.demonstrations):
+        assert np.array_equal(got, taught.hand)
+    assert np.allclose(read.objects, [d.object_position for d in session.demonstrations])
+    assert all(np.all(np.diff(t) >= 0) and t[-1] == pytest.approx(2.0, abs=0.01) for t in read.times)
+    source = WavDirectorySource(tmp_path / "speech")
+    assert source.words() == ["flower", "point"] and source.speakers() == ["teacher"]
+    assert len(list((tmp_path / "environment").glob("*.wav"))) == 3
