@@ -378,7 +378,10 @@ class RecordedRun:
     Attributes
     ----------
     memberships : array, shape (n_steps + 1, n_demos, n_candidates)
-        Every grouping step, step 0 the initial memberships.
+        Every grouping step, step 0 the initial memberships. A teaching
+        session records one grouping per demonstration, one after the other
+        on the ``grouping_step`` timeline: these are the last one's steps
+        (every one is in ``arrivals``).
     tension, mass : array, shape (n_steps + 1, n_candidates)
     labels : array of int, shape (n_demos,) or None
         Each demonstration's task found.
@@ -526,6 +529,8 @@ def load(path: str | Path) -> RecordedRun:
     if not steps and not episodes and not demos:
         raise ValueError(f"{path} holds no grouping, demonstrations or episodes of imitlang")
     order = sorted(steps)
+    if order:  # the last grouping's steps: an earlier one of a teaching session holds fewer demonstrations
+        order = [s for s in order if steps[s].shape == steps[order[-1]].shape]
     n_candidates = steps[order[0]].shape[1] if order else 0
     return RecordedRun(
         memberships=np.stack([steps[s] for s in order]) if order else np.zeros((0, 0, 0)),

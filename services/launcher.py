@@ -361,6 +361,13 @@ def teach(args) -> int:
     framings = framings_for(args)
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port must be 0 (any free port) to 65535, not {args.port}")
+    if args.port:
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", args.port))
+            except OSError as exc:
+                raise ValueError(f"--port {args.port}: {exc.strerror} on 127.0.0.1 (another page? --port 0 takes "
+                                 "any free port)") from None
     run_id = args.run_id or f"teach-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -28,6 +28,7 @@ restarted on the same folder, takes up where it was
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -60,6 +61,7 @@ class LearnerService:
         self.tasks: list[LearnedTaskMessage] = []
         self.learned: LearnResult | None = None
         self.learned_ids: list[str] = []
+        self.recorded_steps = 0  # grouping steps recorded so far, when teaching
         self.episode: int | None = None
         self.attempt = 0
         self.selection: SelectionMessage | None = None
@@ -250,13 +252,17 @@ class LearnerService:
         states = []
 
         def observe(state):
-            states.append(state.step)
-            self.recorder.grouping_state(state)
+            # a teaching session's regroupings follow one another on the grouping_step timeline
+            shown = replace(state, step=state.step + self.recorded_steps)
+            states.append(shown.step)
+            self.recorder.grouping_state(shown)
             if self.setup.teaching:  # each learn request is one arrival
                 self.recorder.arrival_state(len(demos), state)
 
         result = self.learner.learn(observe, incremental=self.setup.incremental,
                                     arrival_observer=self.recorder.arrival_state)
+        if self.setup.teaching and states:
+            self.recorded_steps = states[-1] + 1
         self.tasks = [
             LearnedTaskMessage(index=t.index, column=t.column, members=t.members.tolist(), framing=t.framing.name,
                                speech_relevance=t.speech_relevance, speech_concentration=t.speech_concentration,

@@ -380,7 +380,11 @@ async def _serve_page(args, teacher: Teacher) -> None:
     app = make_app(teacher, token, lambda: site_port["port"], finish)
     runner = web.AppRunner(app, access_log=None)
     await runner.setup()
-    await web.TCPSite(runner, "127.0.0.1", args.port).start()
+    try:
+        await web.TCPSite(runner, "127.0.0.1", args.port).start()
+    except OSError as exc:
+        await runner.cleanup()
+        raise ValueError(f"--port {args.port}: {exc.strerror} on 127.0.0.1") from None
     site_port["port"] = runner.addresses[0][1]
     url = f"http://127.0.0.1:{site_port['port']}/?token={token}"
     print(f"[teacher] the teaching page: {url}", flush=True)

@@ -85,3 +85,25 @@ def test_bad_input_gets_its_reason_and_changes_nothing(session):
     status, answer = session.call("/api/demonstration", {"said": "synthesizer", "word": "flower",
                                                          "points": circle([0.5, 1.2]), "object": [0.5, 1.2]})
     assert status == 200 and answer["learned"]["n_tasks"] >= 1 and len(answer["learned"]["labels"]) == 2
+
+
+@pytest.mark.parametrize("problem", ["busy port", "no scenario", "bad port"])
+def test_a_setup_error_of_teach_is_one_line_naming_it_and_nothing_starts(tmp_path, problem):
+    import socket
+    import subprocess
+    import sys
+
+    from deployment import ENV, pids_matching
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        argv, named = {"busy port": (["--port", str(busy.getsockname()[1])], "--port"),
+                       "no scenario": (["--scenario", "nowhere.json"], "nowhere.json"),
+                       "bad port": (["--port", "70000"], "--port")}[problem]
+        done = subprocess.run([sys.executable, "-m", "imitlang", "teach", "--out", "out", "--run-id", "bad", *argv],
+                              cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stdout + done.stderr
+    error = [line for line in done.stderr.splitlines() if "error" in line]
+    assert len(error) == 1 and named in error[0] and "Traceback" not in done.stderr, done.stderr
+    assert pids_matching("--run bad") == [] and not (tmp_path / "out").exists()

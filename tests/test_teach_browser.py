@@ -29,6 +29,8 @@ import numpy as np
 import pytest
 
 from browser import CHROMIUM, BrowserError, Chromium
+from imitlang.cli import main
+from imitlang.recording import load
 from teach_session import TeachSession
 
 pytestmark = [pytest.mark.integration,
@@ -184,3 +186,19 @@ def test_a_person_teaches_two_tasks_in_the_browser(tmp_path):
     assert sum(n.startswith("speech/flower/") for n in names) == 3
     assert sum(n.startswith("speech/point/") for n in names) == 3
     assert [str(npz[f"label_{i:03d}"]) for i in range(6)] == ["flower"] * 3 + ["point"] * 3
+
+    # the data set is one that imitlang group reads and groups as the learner did
+    with zipfile.ZipFile(out / "taught.session.zip") as zf:
+        zf.extractall(tmp_path / "session")
+    assert main(["group", str(tmp_path / "session" / "session.npz"), "--json", str(tmp_path / "group.json")]) == 0
+    grouped = json.loads((tmp_path / "group.json").read_text())
+    assert grouped["tasks_found"] == 2 and grouped["ari"] == 1.0, grouped
+
+    # the recording holds one regrouping per demonstration from the second, and the two episodes
+    run = load(out / "taught.rrd")
+    assert sorted(run.arrivals) == [2, 3, 4, 5, 6]
+    assert all(run.arrivals[n].shape[1:] == (n, n) for n in run.arrivals)
+    assert run.memberships.shape[1:] == (6, 6) and list(run.labels) == labels
+    assert [e.episode for e in run.episodes] == [0, 1]
+    assert [e.selected_task for e in run.episodes] == [labels[0], labels[3]]
+    assert all(len(e.path) > 100 for e in run.episodes)

@@ -17,8 +17,9 @@ from imitlang.scenario import load_scenario
 from imitlang.seeds import SeedStreams
 from imitlang.speech.sound import Sound
 from imitlang.speech.sources import WavDirectorySource
+from imitlang.speech.prototypes import encoder_from_settings
 from imitlang.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand,
-                               random_hand_start, random_object, read_wav, table_of)
+                               environment_of, random_hand_start, random_object, read_wav, table_of)
 
 
 def wav_bytes(wave, rate, channels=1) -> bytes:
@@ -107,3 +108,17 @@ def test_the_session_is_a_data_set_that_group_and_speech_dir_read(tmp_path):
     source = WavDirectorySource(tmp_path / "speech")
     assert source.words() == ["flower", "point"] and source.speakers() == ["teacher"]
     assert len(list((tmp_path / "environment").glob("*.wav"))) == 3
+
+
+def test_the_persons_own_words_are_the_environment_with_the_recorded_speech_settings():
+    scenario = load_scenario("paper2010")
+    rng = np.random.default_rng(0)
+    words = [Sound(rng.normal(0, 0.1, 8000).astype(np.float32), 16000) for _ in range(4)]
+    sounds, settings = environment_of(scenario, words, rng)
+    assert sounds == words
+    assert settings == {"encoder": "SpeechEncoder", **{k: getattr(encoder_from_settings(settings), k)
+                                                       for k in settings if k != "encoder"}}
+    assert {k: settings[k] for k in WavDirectorySource.encoder_options} == WavDirectorySource.encoder_options
+    assert encoder_from_settings(settings).k == scenario.speech.prototypes
+    with pytest.raises(TeachingError, match="at least 3 words"):
+        environment_of(scenario, words[:2], rng)
