@@ -107,3 +107,41 @@ def test_a_setup_error_of_teach_is_one_line_naming_it_and_nothing_starts(tmp_pat
     error = [line for line in done.stderr.splitlines() if "error" in line]
     assert len(error) == 1 and named in error[0] and "Traceback" not in done.stderr, done.stderr
     assert pids_matching("--run bad") == [] and not (tmp_path / "out").exists()
+
+
+def test_the_persons_own_words_become_the_learners_environment(tmp_path):
+    """Step 1 with one's own voice: a handful of recorded words, then demonstrations said into the microphone."""
+    from imitlang.speech.sources import SynthesizerSource
+
+    rng = np.random.default_rng(3)
+    voice = SynthesizerSource()
+
+    def said(word):
+        sound = voice.utterance(word, rng)
+        buffer = io.BytesIO()
+        soundfile.write(buffer, sound.wave, sound.sample_rate, format="WAV", subtype="PCM_16")
+        return base64.b64encode(buffer.getvalue()).decode()
+
+    session = TeachSession(tmp_path)
+    try:
+        status, answer = session.call("/api/environment", {"sounds": [said("apple"), said("river")]})
+        assert status == 400 and "at least 3 words" in answer["error"]
+        words = ["apple", "river", "flower", "point", "garden", "flower"]
+        status, answer = session.call("/api/environment", {"sounds": [said(w) for w in words]})
+        assert status == 200 and answer == {"environment_sounds": 6, "own_voice": True}, answer
+        for k, (word, centre) in enumerate([("flower", [0.0, 1.5]), ("flower", [0.4, 1.2]), ("point", [-0.3, 1.8])]):
+            status, answer = session.call("/api/demonstration", {"said": "microphone", "wav": said(word), "word": word,
+                                                                 "points": circle(centre), "object": centre})
+            assert status == 200, answer
+        assert len(answer["learned"]["labels"]) == 3
+        assert session.call("/api/finish", {})[0] == 200
+        assert session.finish(120) == 0, session.output()
+    finally:
+        session.close()
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "taught.session.zip") as zf:
+        assert sum(n.startswith("environment/") for n in zf.namelist()) == 6
+        assert sorted(n for n in zf.namelist() if n.startswith("speech/")) == [
+            "speech/flower/teacher_nohash_0.wav", "speech/flower/teacher_nohash_1.wav",
+            "speech/point/teacher_nohash_2.wav"]
