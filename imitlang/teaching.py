@@ -10,7 +10,9 @@ The pieces of ``imitlang teach`` that are neither web nor bus
   of a demonstration: equal arc-length steps of the scenario's demonstrator
   step, so that a person's drawing speed on a screen does not enter the
   grouping (as :func:`imitlang.recorded.normalise` does for files);
-* :func:`read_wav` reads what the browser recorded, with a one-line error;
+* :func:`read_wav` reads what the browser recorded, with a one-line error
+  (saying nothing is heard as room noise,
+  :func:`imitlang.speech.sound.make_silence`: II-A, silence is a sound);
 * :func:`environment_of` is what the learner hears before the first
   demonstration (II-A): the person's own words, or the synthesizer's
   environment when they skip that;
@@ -37,9 +39,10 @@ import numpy as np
 from .protocol import MAX_SAMPLE_RATE, MAX_SOUND_SECONDS
 from .recorded import resample_path
 from .scenario import Region, Scenario
-from .speech.sound import Sound, make_silence
+from .demonstrator import sample_region
+from .speech.sound import Sound
 
-__all__ = ["TeachingError", "table_of", "random_object", "random_hand_start", "drawn_hand", "read_wav", "silence",
+__all__ = ["TeachingError", "table_of", "random_object", "random_hand_start", "drawn_hand", "read_wav",
            "check_word", "environment_of", "TaughtDemonstration", "TeachingSession"]
 
 #: The shortest drawing taken as a demonstration, in demonstrator steps of arc length.
@@ -49,6 +52,15 @@ _WORD = re.compile(r"^[\w' -]{1,40}$")
 
 class TeachingError(ValueError):
     """Input from the page that cannot be taught; the message says what to do."""
+
+
+def _object_regions(scenario: Scenario) -> list[Region]:
+    """The tasks' object regions, each once, in task order."""
+    regions: list[Region] = []
+    for task in scenario.tasks:
+        if task.object_region not in regions:
+            regions.append(task.object_region)
+    return regions
 
 
 def _box(region: Region) -> dict:
@@ -81,25 +93,20 @@ def table_of(scenario: Scenario, margin: float = 0.3) -> dict:
         else:
             xs += [task.center[0] - reach, task.center[0] + reach]
             ys += [task.center[1] - reach, task.center[1] + reach]
-    objects = []
-    for task in scenario.tasks:
-        box = _box(task.object_region)
-        if box not in objects:
-            objects.append(box)
     return {"extent": {"x": [min(xs) - margin, max(xs) + margin], "y": [min(ys) - margin, max(ys) + margin]},
-            "hand_start": _box(scenario.hand_start), "object_regions": objects, "step": scenario.noise.step}
+            "hand_start": _box(scenario.hand_start), "object_regions": [_box(r) for r in _object_regions(scenario)],
+            "step": scenario.noise.step}
 
 
 def random_object(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
     """An object position drawn uniformly in one of the object regions, shape (2,)."""
-    regions = [Region(**r) for r in table_of(scenario)["object_regions"]]
-    region = regions[int(rng.integers(len(regions)))]
-    return np.array([rng.uniform(*region.x), rng.uniform(*region.y)])
+    regions = _object_regions(scenario)
+    return sample_region(regions[int(rng.integers(len(regions)))], rng)
 
 
 def random_hand_start(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
     """A hand start drawn uniformly in the scenario's hand-start region, shape (2,)."""
-    return np.array([rng.uniform(*scenario.hand_start.x), rng.uniform(*scenario.hand_start.y)])
+    return sample_region(scenario.hand_start, rng)
 
 
 def drawn_hand(points, step: float) -> np.ndarray:
@@ -159,11 +166,6 @@ def read_wav(data: bytes, what: str = "the recording") -> Sound:
     if len(wave) > MAX_SOUND_SECONDS * rate:
         raise TeachingError(f"{what} is {len(wave) / rate:.1f} s long; a word is at most {MAX_SOUND_SECONDS:g} s")
     return Sound(wave, int(rate), source="microphone")
-
-
-def silence(rng: np.random.Generator, sample_rate: int = 16000) -> Sound:
-    """What the learner hears when the person says nothing: room noise (II-A: silence is a sound)."""
-    return make_silence(rng, sample_rate)
 
 
 def check_word(word: str) -> str:

@@ -45,9 +45,10 @@ from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcom
                                LearnRequest, LearnResult, ProtocolError, RobotState, SceneMessage, SelectionMessage,
                                SoundMessage, Utterance, decode)
 from imitlang.scenario import load_scenario
-from imitlang.speech.sound import Sound
+from imitlang.speech.mfcc import COMMON_RATE
+from imitlang.speech.sound import Sound, make_silence
 from imitlang.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand,
-                               environment_of, random_hand_start, random_object, read_wav, silence, table_of)
+                               environment_of, random_hand_start, random_object, read_wav, table_of)
 
 from .bus import Service, log
 
@@ -99,7 +100,7 @@ class Teacher:
                 raise TeachingError("type the word the synthesizer is to say")
             return self.synthesizer().utterance(word, self.rng), word
         if said == "nothing":
-            return silence(self.rng), word
+            return make_silence(self.rng, COMMON_RATE), word  # room noise: silence is a sound (II-A)
         raise TeachingError(f"said must be 'microphone', 'synthesizer' or 'nothing', not {said!r}")
 
     def synthesizer(self):
@@ -281,21 +282,20 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
             return web.json_response({"error": str(exc)}, status=400)
         return await on_bus(teacher.start, own)
 
-    async def demonstration(request):
+    async def with_said(request, method, *where: str):
+        """``method`` on the bus worker, given the request's ``where`` fields and what was said."""
         try:
             data = await body(request)
         except TeachingError as exc:
             return web.json_response({"error": str(exc)}, status=400)
-        return await on_bus(teacher.demonstrate, data.get("points"), data.get("object"), data.get("said", ""),
-                            data.get("wav"), data.get("word"))
+        return await on_bus(method, *(data.get(k) for k in where), data.get("said", ""), data.get("wav"),
+                            data.get("word"))
+
+    async def demonstration(request):
+        return await with_said(request, teacher.demonstrate, "points", "object")
 
     async def reproduce(request):
-        try:
-            data = await body(request)
-        except TeachingError as exc:
-            return web.json_response({"error": str(exc)}, status=400)
-        return await on_bus(teacher.reproduce, data.get("hand"), data.get("object"), data.get("said", ""),
-                            data.get("wav"), data.get("word"))
+        return await with_said(request, teacher.reproduce, "hand", "object")
 
     async def state(request):
         return await on_bus(teacher.state)

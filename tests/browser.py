@@ -149,9 +149,9 @@ class Chromium:
         return box[0], box[1]
 
     async def mouse(self, kind: str, x: float, y: float, buttons: int = 1) -> None:
-        await self.send("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left" if kind != "mouseMoved" else
-                        ("left" if buttons else "none"), buttons=buttons, clickCount=1 if kind != "mouseMoved" else 0,
-                        pointerType="mouse")
+        moved = kind == "mouseMoved"
+        await self.send("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left" if buttons or not moved
+                        else "none", buttons=buttons, clickCount=0 if moved else 1, pointerType="mouse")
 
     async def click(self, selector: str) -> None:
         """A mouse click in the middle of the element, as a person's."""

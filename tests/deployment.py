@@ -66,6 +66,25 @@ def same_results(record: dict, ref: dict) -> list[str]:
     return diffs
 
 
+def stop_groups(procs, wait: float, resume: bool = False) -> None:
+    """SIGTERM the process group of each process still running (SIGCONT first with ``resume``: a stopped one
+    cannot act on it), and SIGKILL the groups of those not gone after ``wait`` seconds."""
+    for proc in procs:
+        if proc.poll() is None:
+            try:
+                if resume:
+                    os.killpg(proc.pid, signal.SIGCONT)
+                os.killpg(proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    for proc in procs:
+        try:
+            proc.wait(wait)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+
+
 class Deployment:
     """A router and the three roles of one run, each a process the test controls.
 
@@ -178,19 +197,7 @@ class Deployment:
     # -- closing --------------------------------------------------------
     def close(self) -> list[str]:
         """Stop what is left; the command lines of any process of the run still alive after that."""
-        for proc in self.every:
-            if proc.poll() is None:
-                try:
-                    os.killpg(proc.pid, signal.SIGCONT)
-                    os.killpg(proc.pid, signal.SIGTERM)
-                except ProcessLookupError:
-                    pass
-        for proc in self.every:
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(10)
+        stop_groups(self.every, 10.0, resume=True)
         time.sleep(0.2)
         return pids_matching(f"--run {self.run_id}") + pids_matching(f"router .*{self.folder}")
 

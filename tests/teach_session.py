@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
 import urllib.error
 import urllib.request
 from pathlib import Path
+
+from deployment import stop_groups
 
 
 class TeachSession:
@@ -62,13 +63,6 @@ class TeachSession:
         return self.process.wait(timeout)
 
     def close(self) -> None:
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-            try:
-                self.process.wait(60)
-            except subprocess.TimeoutExpired:
-                pass
-        if self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGKILL)
-            self.process.wait(10)
+        """Stop ``imitlang teach`` as Ctrl-C would (it writes the session and merges the recording), or kill it."""
+        stop_groups([self.process], 60.0)
         self.log.close()

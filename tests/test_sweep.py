@@ -2,7 +2,6 @@
 
 import csv
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -10,6 +9,7 @@ import time
 
 import pytest
 
+from deployment import stop_groups
 from imitlang.cli import main
 from imitlang.sweep import Run, grid, rates, read_rows
 
@@ -85,14 +85,7 @@ def test_the_same_sweep_runs_on_a_dask_scheduler_with_two_workers(tmp_path):
         for r in read_rows(out / "runs.csv"):
             assert all(r[k] == by_seed[r["seed"]][k] for k in same)
     finally:
-        for p in reversed(procs):
-            os.killpg(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(20)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait(5)
+        stop_groups(list(reversed(procs)), 20.0)
     time.sleep(0.1)
 
 

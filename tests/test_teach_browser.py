@@ -50,22 +50,16 @@ def fake_microphone(path, word: str = "flower") -> None:
     soundfile.write(str(path), wave, 48000, subtype="PCM_16")
 
 
-def circle_around(hand, centre, radius=0.5, laps=2.3, n=120):
-    """From the hand to a circle around ``centre``, then round it ``laps`` times (table units)."""
-    hand, centre = np.asarray(hand), np.asarray(centre)
-    start = np.arctan2(*(hand - centre)[::-1])
-    entry = centre + radius * np.array([np.cos(start), np.sin(start)])
-    approach = np.linspace(hand, entry, 15)
-    s = start + np.linspace(0, 2 * np.pi * laps, n)
-    return np.vstack([approach, centre + radius * np.c_[np.cos(s), np.sin(s)]])
+def drawn_by_hand(task: str, hand, obj, seed: int, points: int = 150) -> np.ndarray:
+    """A person's mouse path for a paper2010 task from ``hand``, as the simulated demonstrator draws it
+    (``"a"``: a circle round the object, ``"c"``: a square on the table), thinned to about ``points``."""
+    from imitlang.demonstrator import demonstrate
+    from imitlang.scenario import load_scenario
 
-
-def square_at(hand, centre=(0.0, 0.3), half=0.9, laps=2):
-    """From the hand to the lower-left corner of a square on the table, round it clockwise ``laps`` times."""
-    c = np.asarray(centre)
-    corners = c + half * np.array([[-1, -1], [-1, 1], [1, 1], [1, -1], [-1, -1]])
-    sides = [np.linspace(corners[i], corners[i + 1], 15, endpoint=False) for i in range(4)]
-    return np.vstack([np.linspace(hand, corners[0], 12), *(sides * laps), corners[:1]])
+    scenario = load_scenario("paper2010")
+    spec = next(t for t in scenario.tasks if t.name == task)
+    path = demonstrate(spec, np.asarray(hand), np.asarray(obj), scenario.noise, np.random.default_rng(seed))
+    return path[::max(1, len(path) // points)]
 
 
 async def to_screen(browser, points) -> list[tuple[float, float]]:
@@ -76,9 +70,9 @@ async def to_screen(browser, points) -> list[tuple[float, float]]:
         "return [r.x + c[0], r.y + c[1]]; }); })()")]
 
 
-async def demonstrate(browser, shape, n_before: int) -> None:
+async def demonstrate(browser, task, n_before: int) -> None:
     hand, obj = await browser.evaluate("[teaching.hand, teaching.object]")
-    path = circle_around(hand, obj) if shape == "circle" else square_at(hand)
+    path = drawn_by_hand(task, hand, obj, seed=n_before)
     await browser.drag(await to_screen(browser, path), seconds=1.8)
     await browser.wait_for(f"teaching.state.demonstrations.length === {n_before + 1} && !teaching.busy", 120,
                            f"demonstration {n_before + 1} to be taken")
@@ -127,11 +121,11 @@ async def teach_in_browser(session: TeachSession, microphone, screenshot, downlo
         await browser.click("#said-mic")
         await browser.type_into("#word", "flower")
         for k in range(3):
-            await demonstrate(browser, "circle", k)
+            await demonstrate(browser, "a", k)
         await browser.click("#said-synth")
         await browser.type_into("#word", "point")
         for k in range(3, 6):
-            await demonstrate(browser, "square", k)
+            await demonstrate(browser, "c", k)
         learned = await browser.evaluate("({learned: teaching.state.learned, "
                                          "shown: document.querySelectorAll('#tasks li').length, "
                                          "summary: document.getElementById('summary').textContent})")

@@ -2,7 +2,8 @@
 
 What the page does, without a browser: skip the environment sounds (the
 synthesizer's), draw ``--per-task`` circles around the object with "flower"
-said by the synthesizer and as many squares on the table with "point", each
+said by the synthesizer and as many squares on the table with "point"
+(paper2010's tasks a and c as its simulated demonstrator draws them), each
 from the hand's start the page offers, then ask for a reproduction with
 each word. Prints the time of every request and the tasks the learner found
 (the figures of docs/teaching.md).
@@ -23,19 +24,8 @@ import urllib.request
 
 import numpy as np
 
-
-def circle_around(hand, centre, radius=0.5, laps=2.3, n=120):
-    hand, centre = np.asarray(hand), np.asarray(centre)
-    start = np.arctan2(*(hand - centre)[::-1])
-    entry = centre + radius * np.array([np.cos(start), np.sin(start)])
-    s = start + np.linspace(0, 2 * np.pi * laps, n)
-    return np.vstack([np.linspace(hand, entry, 15), centre + radius * np.c_[np.cos(s), np.sin(s)]])
-
-
-def square_at(hand, centre=(0.0, 0.3), half=0.9, laps=2):
-    corners = np.asarray(centre) + half * np.array([[-1, -1], [-1, 1], [1, 1], [1, -1], [-1, -1]])
-    sides = [np.linspace(corners[i], corners[i + 1], 15, endpoint=False) for i in range(4)]
-    return np.vstack([np.linspace(hand, corners[0], 12), *(sides * laps), corners[:1]])
+from imitlang.demonstrator import demonstrate
+from imitlang.scenario import load_scenario
 
 
 def main() -> None:
@@ -58,11 +48,14 @@ def main() -> None:
 
     answer, seconds = call("/api/environment", {"sounds": []})
     print(f"environment: {answer} in {seconds:.2f} s")
+    scenario = load_scenario("paper2010")
+    tasks = {t.name: t for t in scenario.tasks}
     position = call("/api/next")[0]
     for k in range(2 * args.per_task):
-        word = "flower" if k < args.per_task else "point"
-        path = (circle_around(position["hand"], position["object"]) if word == "flower"
-                else square_at(position["hand"]))
+        task = tasks["a" if k < args.per_task else "c"]  # a circle round the object, a square on the table
+        word = task.trigger_word
+        path = demonstrate(task, np.array(position["hand"]), np.array(position["object"]), scenario.noise,
+                           np.random.default_rng(k))
         points = np.c_[path, np.linspace(0.0, 2.0, len(path))].tolist()
         answer, seconds = call("/api/demonstration", {"said": "synthesizer", "word": word, "points": points,
                                                       "object": position["object"]})
