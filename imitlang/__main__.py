@@ -1,3 +1,3 @@
-from .cli import main
+from imitlang.cli import main
 
 raise SystemExit(main())

@@ -19,17 +19,16 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from .options import (add_experiment_options, experiment_setup, non_negative_float, non_negative_int, parse_floats,
-                      parse_seeds, positive_int, split_list)
-from .baselines import METHODS
-from .scenario import ScenarioError, builtin_scenarios, load_scenario
+from imitlang.evaluation.options import (add_experiment_options, experiment_setup, non_negative_float, non_negative_int, parse_floats, parse_seeds, positive_int, split_list)
+from imitlang.evaluation.baselines import METHODS
+from imitlang.world.scenario import ScenarioError, builtin_scenarios, load_scenario
 
 __all__ = ["main", "build_parser"]
 
 
 def _evaluate_one(job: tuple) -> dict:
     args, seed = job
-    from .experiment import run_seed
+    from imitlang.evaluation.experiment import run_seed
 
     scenario, config, hearing = experiment_setup(args, seed)
     record = run_seed(scenario, seed, config, hearing, method=args.method, incremental=args.incremental)
@@ -51,7 +50,7 @@ def _progress(done: int, total: int, started: float, note: str = "") -> None:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from .results import ORACLE_NOTE, print_results
+    from imitlang.evaluation.results import ORACLE_NOTE, print_results
 
     scenario, config, hearing = experiment_setup(args)  # fail early on a bad scenario or speech source
     jobs = args.jobs or min(len(args.seeds), os.cpu_count() or 1)
@@ -81,8 +80,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from . import sweep as sweeps
-    from .learner import learner_config
+    from imitlang.evaluation import sweep as sweeps
+    from imitlang.learning.learner import learner_config
 
     for variant in args.variant:
         learner_config(variant)  # an unknown variant is refused before anything runs
@@ -108,7 +107,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_speech_eval(args: argparse.Namespace) -> int:
-    from .hearing.evaluation import identify_words
+    from imitlang.evaluation.word_identification import identify_words
 
     if args.speech != "audio":
         raise ValueError("speech-eval measures hearing: --speech must be audio")
@@ -136,9 +135,9 @@ def cmd_speech_eval(args: argparse.Namespace) -> int:
 def cmd_group(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .learner import learner_config
-    from .metrics import adjusted_rand_index
-    from .recorded import RecordingError, group_recorded, read_demonstrations
+    from imitlang.learning.learner import learner_config
+    from imitlang.evaluation.metrics import adjusted_rand_index
+    from imitlang.io.demonstration_files import RecordingError, group_recorded, read_demonstrations
 
     try:
         demos = read_demonstrations(args.file)
@@ -148,7 +147,7 @@ def cmd_group(args: argparse.Namespace) -> int:
     config = learner_config(args.variant).grouping
     recorder = None
     if args.record:
-        from .recording import Recorder
+        from imitlang.io.recording import Recorder
 
         recorder = Recorder(Path(args.record).stem, args.record, blueprint_framings=tuple(
             f.name for f in config.framings if demos.objects is not None or f.origins == ("absolute",)))
@@ -190,7 +189,7 @@ def cmd_scenario_show(args: argparse.Namespace) -> int:
 def cmd_scenario_random(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .random_scenario import random_scenario
+    from imitlang.world.random_scenario import random_scenario
 
     scenario = random_scenario(args.tasks, np.random.default_rng(args.seed), args.demos_per_task, args.noise,
                                name=f"random-{args.tasks}x{args.demos_per_task}-seed{args.seed}")
@@ -205,14 +204,14 @@ def cmd_scenario_list(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import run_bench
+    from imitlang.evaluation.bench import run_bench
 
     run_bench(repeat=args.repeat, quick=args.quick, json_path=args.json, plot_path=args.plot)
     return 0
 
 
 def _loaded(paths: list[str]):
-    from .recording import load
+    from imitlang.io.recording import load
 
     names = [Path(p).stem for p in paths]
     if len(set(names)) < len(names):
@@ -221,7 +220,7 @@ def _loaded(paths: list[str]):
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from .report import format_summary, summary
+    from imitlang.evaluation.report import format_summary, summary
 
     runs = _loaded(args.recordings)
     out = {}
@@ -234,7 +233,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from .report import write_report
+    from imitlang.evaluation.report import write_report
 
     started = time.monotonic()
     written = write_report(_loaded(args.recordings), args.out)
@@ -251,7 +250,7 @@ def _service(module: str, function: str = "serve"):
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``imitlang`` parser with every command (building it imports neither Zenoh nor Rerun)."""
-    from .services import options as service_options
+    from imitlang.services import role_options as service_options
 
     parser = argparse.ArgumentParser(prog="imitlang", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -323,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("name")
     show.set_defaults(func=cmd_scenario_show)
     sc_sub.add_parser("list", help="names of the built-in scenarios").set_defaults(func=cmd_scenario_list)
-    rnd = sc_sub.add_parser("random", help="a random task set (imitlang.random_scenario), as a scenario file")
+    rnd = sc_sub.add_parser("random", help="a random task set (imitlang.world.random_scenario), as a scenario file")
     rnd.add_argument("--tasks", type=positive_int, required=True, help="number of tasks")
     rnd.add_argument("--demos-per-task", type=positive_int, default=4)
     rnd.add_argument("--seed", type=non_negative_int, default=0)

@@ -4,7 +4,7 @@ A :class:`Service` owns one Zenoh session. Every subscriber and queryable
 callback only puts what arrived on one queue; the role's main thread takes
 items off it (:meth:`Service.next`) and does the work, so learning code never
 runs on a Zenoh thread and replies to queries are sent from the main thread.
-Messages are validated with :func:`imitlang.protocol.decode`; a payload that
+Messages are validated with :func:`imitlang.io.protocol.decode`; a payload that
 is not valid is reported on ``error/<role>`` (and, for a query, in the error
 reply) and the service goes on.
 
@@ -29,9 +29,8 @@ from typing import Any, Callable
 
 import zenoh
 
-from .options import DEFAULT_GRACE
-from imitlang.protocol import (MAX_PAYLOAD_BYTES, Ack, Control, ErrorMessage, Keys, Message, ProcessInfo,
-                               ProtocolError, StatusMessage, decode, encode)
+from .role_options import DEFAULT_GRACE
+from imitlang.io.protocol import (MAX_PAYLOAD_BYTES, Ack, Control, ErrorMessage, Keys, Message, ProcessInfo, ProtocolError, StatusMessage, decode, encode)
 
 __all__ = ["client_config", "router_config", "Service", "Item", "Peers", "log", "RELIABLE", "ALL_REPLIES"]
 

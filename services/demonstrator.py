@@ -31,16 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
-from imitlang.dataset import make_demonstrations, make_scenes
-from imitlang.metrics import adjusted_rand_index
-from imitlang.options import experiment_setup
-from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeScore, EpisodeSetup,
-                               ExperimentSetup, LearnerHoldings, LearnRequest, LearnResult, ProcessInfo, ProtocolError,
-                               SceneMessage, SelectionMessage, SoundMessage, StatusMessage, StopRule, Utterance,
-                               decode)
-from imitlang.recording import Recorder
-from imitlang.scoring import IdealShape, majority_labels, score_episode, seed_record
-from imitlang.seeds import SeedStreams, episode_rng
+from imitlang.evaluation.dataset import make_demonstrations, make_scenes
+from imitlang.evaluation.metrics import adjusted_rand_index
+from imitlang.evaluation.options import experiment_setup
+from imitlang.io.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeScore, EpisodeSetup, ExperimentSetup, LearnerHoldings, LearnRequest, LearnResult, ProcessInfo, ProtocolError, SceneMessage, SelectionMessage, SoundMessage, StatusMessage, StopRule, Utterance, decode)
+from imitlang.io.recording import Recorder
+from imitlang.world.ideal_shape import IdealShape
+from imitlang.evaluation.scoring import majority_labels, score_episode, seed_record
+from imitlang.numerics.seeds import SeedStreams, episode_rng
 
 from .bus import ALL_REPLIES, Item, Peers, Service, log
 

@@ -37,8 +37,8 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from imitlang.recording import save_blueprint
-from imitlang.results import ORACLE_NOTE, print_episodes, print_results
+from imitlang.io.recording import save_blueprint
+from imitlang.evaluation.results import ORACLE_NOTE, print_episodes, print_results
 
 ROLES = ("learner", "robot", "demonstrator")
 #: Roles started again when they exit while the demonstrator runs.
@@ -138,7 +138,7 @@ def _stop(procs: dict[str, subprocess.Popen], pgid: int | None, grace: float) ->
 
 def resolve_paths(args) -> None:
     """Make the caller's relative paths absolute (the roles may run elsewhere)."""
-    from imitlang.scenario import builtin_scenarios
+    from imitlang.world.scenario import builtin_scenarios
 
     args.out = str(Path(args.out).resolve())
     if str(args.scenario) not in builtin_scenarios():
@@ -150,7 +150,7 @@ def resolve_paths(args) -> None:
 def check_setup(args) -> None:
     """Everything the demonstrator would meet in its setup, found now (raises ``ValueError``,
     ``ScenarioError`` or ``FileNotFoundError`` naming the option or file)."""
-    from imitlang.options import experiment_setup
+    from imitlang.evaluation.options import experiment_setup
 
     if args.grace <= 0:
         raise ValueError(f"--grace must be positive, not {args.grace:g}")
@@ -258,7 +258,7 @@ def start_bus(runner: Supervisor, auth: Path, run_id: str, lifetime: float, grac
               "--grace", str(grace)]
     url = live_viewer(viewer, runner.env)
     if url is not None:
-        from imitlang.recording import send_blueprint
+        from imitlang.io.recording import send_blueprint
 
         send_blueprint(url, run_id, framings)
         common += ["--viewer", url]
@@ -337,7 +337,7 @@ def serve(args) -> int:
 
 def framings_for(args) -> tuple[str, ...]:
     """Names of the framings of the learner variant (the blueprint has a view per framing)."""
-    from imitlang.learner import learner_config
+    from imitlang.learning.learner import learner_config
 
     return tuple(f.name for f in learner_config(args.variant).grouping.framings)
 
@@ -351,7 +351,7 @@ def teach(args) -> int:
     data set (``DIR/<run-id>.session.zip``) and tells the others to stop;
     the recordings are then merged into ``DIR/<run-id>.rrd``.
     """
-    from imitlang.scenario import load_scenario
+    from imitlang.world.scenario import load_scenario
 
     from .security import write_credentials
 

@@ -7,7 +7,7 @@ finished episode, for a demonstrator that missed the publication) and
 ``robot/state``, waits for the :class:`RobotCommand` of that tick on
 ``robot/command`` (publishing the state again every ``--resend`` seconds:
 a put made while the router is down is lost) and takes the world's step
-(:meth:`imitlang.control.Episode.advance`); it publishes
+(:meth:`imitlang.world.control.Episode.advance`); it publishes
 :class:`EpisodeOutcome` on ``episode/<episode>`` when the episode is over.
 
 An episode is identified by (episode, attempt): a setup of the episode it
@@ -26,10 +26,10 @@ from collections import deque
 
 import numpy as np
 
-from imitlang.control import Episode, StopRule
-from imitlang.protocol import EpisodeOutcome, EpisodeSetup, RobotCommand, RobotState, encode
-from imitlang.recording import Recorder
-from imitlang.robot import SimulatedRobot
+from imitlang.world.control import Episode, StopRule
+from imitlang.io.protocol import EpisodeOutcome, EpisodeSetup, RobotCommand, RobotState, encode
+from imitlang.io.recording import Recorder
+from imitlang.world.simulated_robot import SimulatedRobot
 
 from .bus import Item, Peers, Service, log
 

@@ -7,7 +7,7 @@ import sys
 
 import zenoh
 
-from imitlang.protocol import Keys, StatusMessage, decode
+from imitlang.io.protocol import Keys, StatusMessage, decode
 
 from .bus import ALL_REPLIES, client_config
 

@@ -39,16 +39,13 @@ from pathlib import Path
 
 import numpy as np
 
-from imitlang.control import CHECK_EVERY
-from imitlang.learner import learner_config
-from imitlang.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeSetup, ExperimentSetup,
-                               LearnRequest, LearnResult, ProtocolError, RobotState, SceneMessage, SelectionMessage,
-                               SoundMessage, Utterance, decode)
-from imitlang.scenario import load_scenario
+from imitlang.world.control import CHECK_EVERY
+from imitlang.learning.learner import learner_config
+from imitlang.io.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeSetup, ExperimentSetup, LearnRequest, LearnResult, ProtocolError, RobotState, SceneMessage, SelectionMessage, SoundMessage, Utterance, decode)
+from imitlang.world.scenario import load_scenario
 from imitlang.speech.mfcc import COMMON_RATE
 from imitlang.speech.sound import Sound, make_silence
-from imitlang.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand,
-                               environment_of, random_hand_start, random_object, read_wav, table_of)
+from imitlang.io.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand, environment_of, random_hand_start, random_object, read_wav, table_of)
 
 from .bus import Service, log
 
@@ -235,7 +232,7 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
 
     worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bus")
     listeners: set[asyncio.Queue] = set()
-    page = resources.files("imitlang").joinpath("web/teach.html").read_text()
+    page = resources.files("imitlang.services").joinpath("web/teach.html").read_text()
     @web.middleware
     async def guard(request, handler):
         host = request.headers.get("Host", "")

@@ -35,7 +35,7 @@ def pids_matching(pattern: str) -> list[str]:
 
 def short_scenario(folder: Path) -> Path:
     """paper2010 with one reproduction scene per task (five episodes), as a scenario file."""
-    from imitlang.scenario import load_scenario
+    from imitlang.world.scenario import load_scenario
 
     data = json.loads(load_scenario("paper2010").to_json())
     data["reproduction_scenes_per_task"] = 1
@@ -47,10 +47,10 @@ def short_scenario(folder: Path) -> Path:
 
 def reference(scenario: Path, seed: int) -> dict:
     """The undisturbed single-process result of the same seed (oracle speech)."""
-    from imitlang.experiment import run_seed
-    from imitlang.hearing import OracleHearing
-    from imitlang.learner import learner_config
-    from imitlang.scenario import load_scenario
+    from imitlang.evaluation.experiment import run_seed
+    from imitlang.evaluation.oracle import OracleHearing
+    from imitlang.learning.learner import learner_config
+    from imitlang.world.scenario import load_scenario
 
     loaded = load_scenario(str(scenario))
     return run_seed(loaded, seed, learner_config("default"), OracleHearing(loaded.trigger_words))

@@ -16,7 +16,7 @@ KEYS = {"grouping_paper2010_ms", "grouping_scaling", "grouping_exponent", "ilogm
 
 @pytest.mark.slow
 def test_local_data_sets_leave_the_demonstration_out():
-    from imitlang.bench import _learned_paper2010, local_data_sets
+    from imitlang.evaluation.bench import _learned_paper2010, local_data_sets
 
     learner = _learned_paper2010()
     for samples, query, truth in local_data_sets(learner, 20, np.random.default_rng(0)):

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from imitlang.cli import build_parser, main
-from imitlang.scenario import load_scenario
+from imitlang.world.scenario import load_scenario
 
 
 def test_building_the_parser_loads_neither_zenoh_nor_rerun(tmp_path):

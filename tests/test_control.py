@@ -5,9 +5,9 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from imitlang.control import CHECK_EVERY, EPISODE_LAPS, Episode, StopRule, reproduce
-from imitlang.robot import SimulatedRobot
-from imitlang.shapes import laps_traced, outline
+from imitlang.world.control import CHECK_EVERY, EPISODE_LAPS, Episode, StopRule, reproduce
+from imitlang.world.simulated_robot import SimulatedRobot
+from imitlang.world.shapes import laps_traced, outline
 
 CENTER = np.array([1.0, -0.5])
 RADIUS = 0.5
@@ -190,7 +190,7 @@ def test_reproduce_on_a_finished_episode_returns_its_path():
 
 
 def test_the_lap_counter_of_a_growing_path_agrees_with_laps_traced():
-    from imitlang.shapes import laps_traced
+    from imitlang.world.shapes import laps_traced
 
     rng = np.random.default_rng(0)
     rule = _circle_rule()

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from imitlang.demonstration import Demonstration
-from imitlang.demonstrator import demonstrate, object_for_task, sample_region, shape_in_table
-from imitlang.metrics import reproduction_quality
-from imitlang.scoring import IdealShape
-from imitlang.policy import policy_outputs
-from imitlang.scenario import load_scenario
+from imitlang.learning.demonstration import Demonstration
+from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region, shape_in_table
+from imitlang.evaluation.metrics import reproduction_quality
+from imitlang.world.ideal_shape import IdealShape
+from imitlang.learning.policy import policy_outputs
+from imitlang.world.scenario import load_scenario
 
 SCENARIO = load_scenario("paper2010")
 

@@ -3,8 +3,8 @@
 import numpy as np
 from scipy.stats import multivariate_normal
 
-from imitlang.gmm import fit_gmm, gaussian_log_density
-from imitlang.gmr import regress
+from imitlang.learning.gmm import fit_gmm, gaussian_log_density
+from imitlang.learning.gmr import regress
 
 
 def test_log_density_is_equation_one():

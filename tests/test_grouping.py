@@ -6,21 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from imitlang.grouping import (
-    GroupingConfig,
-    few_tasks_update,
-    tasks_of,
-    floor_and_normalize,
-    framing_factors,
-    framing_preference,
-    framing_update,
-    grouping_step,
-    join_fragments,
-    policy_update,
-    policy_weights,
-    task_framings,
-    weighted_mean_error,
-)
+from imitlang.learning.grouping import (GroupingConfig, few_tasks_update, tasks_of, floor_and_normalize, framing_factors, framing_preference, framing_update, grouping_step, join_fragments, policy_update, policy_weights, task_framings, weighted_mean_error)
 
 
 def test_policy_update_two_demonstrations_by_hand():
@@ -249,7 +235,7 @@ def test_settled_memberships_are_left_as_they_are():
 
 def _demonstration(kind, rng, n=80):
     """A constructed demonstration: a circle round the origin, or a straight stroke to the right."""
-    from imitlang.demonstration import Demonstration
+    from imitlang.learning.demonstration import Demonstration
 
     s = np.linspace(0, 1, n)[:, None]
     if kind == "circle":
@@ -264,7 +250,7 @@ def test_group_joins_the_fragments_of_its_final_memberships():
     """``group`` with ``join_fragments`` is ``join_fragments`` of what the steps end in (constructed data)."""
     import dataclasses
 
-    from imitlang.grouping import group
+    from imitlang.learning.grouping import group
 
     rng = np.random.default_rng(0)
     demos = [_demonstration(kind, rng) for kind in ["circle"] * 4 + ["stroke"] * 4]
@@ -281,8 +267,8 @@ def test_policy_differences_are_the_printed_pairwise_comparison():
     """diff_mnf against the plain loop over pairs (II-C): 10 points of m, their nearest samples of n."""
     from scipy.spatial import cKDTree
 
-    from imitlang.framing import FRAMINGS
-    from imitlang.grouping import _compare_indices, policy_differences
+    from imitlang.learning.framing import FRAMINGS
+    from imitlang.learning.grouping import _compare_indices, policy_differences
 
     rng = np.random.default_rng(2)
     demos = [_demonstration(kind, rng, n=int(rng.integers(12, 60))) for kind in ["circle", "stroke"] * 3]

@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from imitlang.dataset import make_demonstrations
-from imitlang.grouping import extend_differences, group, group_incrementally, policy_differences, regroup
-from imitlang.hearing import OracleHearing
-from imitlang.learner import learner_config
-from imitlang.metrics import adjusted_rand_index
-from imitlang.scenario import Scenario, load_scenario
-from imitlang.seeds import SeedStreams
+from imitlang.evaluation.dataset import make_demonstrations
+from imitlang.learning.grouping import extend_differences, group, group_incrementally, policy_differences, regroup
+from imitlang.evaluation.oracle import OracleHearing
+from imitlang.learning.learner import learner_config
+from imitlang.evaluation.metrics import adjusted_rand_index
+from imitlang.world.scenario import Scenario, load_scenario
+from imitlang.numerics.seeds import SeedStreams
 
 CONFIG = learner_config("default").grouping
 

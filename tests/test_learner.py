@@ -3,17 +3,17 @@
 import numpy as np
 import pytest
 
-from imitlang.dataset import Scene, demonstration_plan, make_demonstrations, make_scenes
-from imitlang.demonstration import Demonstration, context_vector
-from imitlang.demonstrator import demonstrate, object_for_task, sample_region
-from imitlang.framing import FRAMINGS
-from imitlang.hearing import OracleHearing
-from imitlang.ilogmr import ILOGMR, LocalPrediction
-from imitlang.learner import Learner, learner_config
-from imitlang.policy import VELOCITY_WINDOW
-from imitlang.robot import SimulatedRobot
-from imitlang.scenario import load_scenario
-from imitlang.seeds import SeedStreams
+from imitlang.evaluation.dataset import Scene, demonstration_plan, make_demonstrations, make_scenes
+from imitlang.learning.demonstration import Demonstration, context_vector
+from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region
+from imitlang.learning.framing import FRAMINGS
+from imitlang.evaluation.oracle import OracleHearing
+from imitlang.learning.ilogmr import ILOGMR, LocalPrediction
+from imitlang.learning.learner import Learner, learner_config
+from imitlang.learning.policy import VELOCITY_WINDOW
+from imitlang.world.simulated_robot import SimulatedRobot
+from imitlang.world.scenario import load_scenario
+from imitlang.numerics.seeds import SeedStreams
 
 PAPER = load_scenario("paper2010")
 TASKS = {t.name: t for t in PAPER.tasks}

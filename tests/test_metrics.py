@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from imitlang.metrics import adjusted_rand_index, reproduction_quality
-from imitlang.shapes import outline, shape_scale, stroke, winding_angle
+from imitlang.evaluation.metrics import adjusted_rand_index, reproduction_quality
+from imitlang.world.shapes import outline, shape_scale, stroke, winding_angle
 
 
 def test_adjusted_rand_index():

@@ -1,14 +1,14 @@
-"""The experiment's command-line options: seeds, lists and the setup they give (imitlang.options)."""
+"""The experiment's command-line options: seeds, lists and the setup they give (imitlang.evaluation.options)."""
 
 import argparse
 import json
 
 import pytest
 
-from imitlang.hearing import OracleHearing
-from imitlang.learner import learner_config
-from imitlang.options import add_experiment_options, experiment_setup, non_negative_int, parse_seeds, split_list
-from imitlang.scenario import ScenarioError, load_scenario
+from imitlang.evaluation.oracle import OracleHearing
+from imitlang.learning.learner import learner_config
+from imitlang.evaluation.options import (add_experiment_options, experiment_setup, non_negative_int, parse_seeds, split_list)
+from imitlang.world.scenario import ScenarioError, load_scenario
 
 
 def _args(*argv: str) -> argparse.Namespace:

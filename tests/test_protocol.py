@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from imitlang import protocol as p
+from imitlang.io import protocol as p
 
 
 def test_keys_live_under_the_run_prefix():
@@ -95,4 +95,4 @@ def test_docs_carry_the_current_schemas():
     from pathlib import Path
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "protocol.md").read_text()
-    assert p.schema_markdown() in doc, "run: python -m imitlang.protocol docs/protocol.md"
+    assert p.schema_markdown() in doc, "run: python -m imitlang.io.protocol docs/protocol.md"

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from imitlang.cli import main
-from imitlang.demonstrator import demonstrate, object_for_task, sample_region
-from imitlang.random_scenario import problems, random_scenario
-from imitlang.scenario import Scenario, load_scenario
-from imitlang.scoring import IdealShape
+from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region
+from imitlang.world.random_scenario import problems, random_scenario
+from imitlang.world.scenario import Scenario, load_scenario
+from imitlang.world.ideal_shape import IdealShape
+from imitlang.evaluation.scoring import shape_quality
 
 
 @pytest.mark.parametrize("n_tasks", [1, 3, 5, 8, 10])
@@ -45,7 +46,7 @@ def test_every_task_of_random_sets_is_demonstrated_as_its_own_shape():
             positions = demonstrate(task, sample_region(scenario.hand_start_of(task), rng), obj, scenario.noise, rng)
             shape = IdealShape.in_scene(task, obj)
             measures.add(shape.measure)
-            assert shape.quality(positions).success, (seed, task)
+            assert shape_quality(shape, positions).success, (seed, task)
     assert measures == {"winding", "progress", "stroke"}
 
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from imitlang.cli import main
-from imitlang.learner import learner_config
-from imitlang.recorded import RecordingError, group_recorded, read_demonstrations
+from imitlang.learning.learner import learner_config
+from imitlang.io.demonstration_files import RecordingError, group_recorded, read_demonstrations
 
 LETTERS = (Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "letters").resolve()
 
@@ -52,7 +52,7 @@ def _labels(path):
 
 
 def _same_partition(a, b):
-    from imitlang.metrics import adjusted_rand_index
+    from imitlang.evaluation.metrics import adjusted_rand_index
 
     return adjusted_rand_index(a, b) == 1.0
 
@@ -136,7 +136,7 @@ def test_group_writes_its_json_and_its_recording(tmp_path, capsys):
             steps.update(batch.column(batch.schema.names.index("grouping_step")).to_pylist())
     assert steps == set(range(51))
     assert "3 tasks found" in capsys.readouterr().out
-    from imitlang.recording import load
+    from imitlang.io.recording import load
 
     loaded = load(rrd)  # the same, read back as data
     assert loaded.memberships.shape == (51, len(paths), len(paths))
@@ -145,7 +145,7 @@ def test_group_writes_its_json_and_its_recording(tmp_path, capsys):
 
 
 def test_an_incremental_grouping_is_recorded_arrival_by_arrival(tmp_path):
-    from imitlang.recording import load
+    from imitlang.io.recording import load
 
     rng = np.random.default_rng(2)
     paths, labels = _strokes(rng, 2)

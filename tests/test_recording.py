@@ -11,10 +11,10 @@ import pytest
 
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 
-from imitlang.demonstration import Demonstration  # noqa: E402
-from imitlang.framing import FRAMINGS  # noqa: E402
-from imitlang.grouping import GroupingState  # noqa: E402
-from imitlang.recording import Recorder, palette, save_blueprint  # noqa: E402
+from imitlang.learning.demonstration import Demonstration  # noqa: E402
+from imitlang.learning.framing import FRAMINGS  # noqa: E402
+from imitlang.learning.grouping import GroupingState  # noqa: E402
+from imitlang.io.recording import Recorder, palette, save_blueprint  # noqa: E402
 
 RERUN = str(Path(sys.executable).parent / "rerun")
 
@@ -128,7 +128,7 @@ def test_group_colours_change_with_the_grouping_step(tmp_path):
 
 def test_load_refuses_what_is_not_a_recording_in_one_line(tmp_path):
     from imitlang.cli import main
-    from imitlang.recording import load
+    from imitlang.io.recording import load
 
     bad = tmp_path / "notes.rrd"
     bad.write_text("not a recording")

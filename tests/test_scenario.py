@@ -5,7 +5,7 @@ import json
 import pytest
 
 from imitlang.cli import main
-from imitlang.scenario import ScenarioError, load_scenario
+from imitlang.world.scenario import ScenarioError, load_scenario
 
 
 def test_paper2010_is_section_3a():

@@ -1,4 +1,4 @@
-"""Scoring a run against the truth (imitlang.scoring) and the summary and tables (imitlang.results)."""
+"""Scoring a run against the truth (imitlang.evaluation.scoring) and the summary and tables (imitlang.evaluation.results)."""
 
 import io
 import math
@@ -6,12 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from imitlang.control import EPISODE_LAPS, StopRule
-from imitlang.demonstrator import shape_in_table
-from imitlang.results import ORACLE_NOTE, is_perfect, print_episodes, print_results, summarize
-from imitlang.scenario import Scenario
-from imitlang.scoring import IdealShape, majority_labels, score_episode, score_tasks, seed_record
-from imitlang.shapes import shape_scale
+from imitlang.world.control import EPISODE_LAPS, StopRule
+from imitlang.world.hand_paths import shape_in_table
+from imitlang.evaluation.results import ORACLE_NOTE, is_perfect, print_episodes, print_results, summarize
+from imitlang.world.scenario import Scenario
+from imitlang.world.ideal_shape import IdealShape
+from imitlang.evaluation.scoring import majority_labels, score_episode, score_tasks, seed_record
+from imitlang.world.shapes import shape_scale
 
 SCENARIO = Scenario.model_validate({
     "name": "two",

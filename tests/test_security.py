@@ -119,7 +119,7 @@ def test_a_client_without_or_with_wrong_credentials_cannot_connect(tmp_path, sce
 
 def _status(deployment: Deployment, role: str) -> dict:
     """The status of a role, asked with the status credentials."""
-    from imitlang.protocol import Keys, StatusMessage, decode
+    from imitlang.io.protocol import Keys, StatusMessage, decode
 
     with _open(deployment, "status") as session:
         replies = [r for r in session.get(Keys(deployment.run_id).status(role), timeout=5.0) if r.ok is not None]
@@ -133,7 +133,7 @@ class Stranger(threading.Thread):
     def __init__(self, deployment: Deployment, role: str, fakes) -> None:
         super().__init__(daemon=True)
         self.session = _open(deployment, role, timeout_ms=10000)
-        from imitlang.protocol import Keys
+        from imitlang.io.protocol import Keys
 
         self.keys = Keys(deployment.run_id)
         self.fakes = fakes
@@ -165,8 +165,7 @@ def _teaching_fakes(keys):
     """What a stranger would send the learner: demonstrations, sounds, a setup, learning, scenes, a stop."""
     import numpy as np
 
-    from imitlang.protocol import (Control, DemonstrationMessage, ExperimentSetup, LearnRequest, SceneMessage,
-                                   SoundMessage, encode)
+    from imitlang.io.protocol import (Control, DemonstrationMessage, ExperimentSetup, LearnRequest, SceneMessage, SoundMessage, encode)
 
     rng = np.random.default_rng(1)
     hand = np.cumsum(rng.normal(size=(50, 2)), axis=0)
@@ -189,7 +188,7 @@ def _teaching_fakes(keys):
 
 def _robot_fakes(keys):
     """What would move the robot or end an episode: commands for every tick, states, outcomes."""
-    from imitlang.protocol import EpisodeOutcome, RobotCommand, RobotState, encode
+    from imitlang.io.protocol import EpisodeOutcome, RobotCommand, RobotState, encode
 
     fakes = [("put", keys.robot_command, encode(RobotCommand(episode=e, tick=t, displacement=(5.0, -5.0),
                                                              direction=(1.0, 0.0), amplitude=5.0)))
@@ -203,7 +202,7 @@ def _robot_fakes(keys):
 
 @pytest.mark.integration
 def test_strangers_and_other_roles_change_nothing_that_was_taught(tmp_path, scenario_file, undisturbed):
-    from imitlang.protocol import DemonstrationMessage, encode
+    from imitlang.io.protocol import DemonstrationMessage, encode
 
     with Deployment(tmp_path, scenario_file) as d:
         d.start("router")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.stats import norm
 
-from imitlang.selection import fit_task_regions, log_relevance, select_task, speech_switch_fraction
+from imitlang.learning.selection import fit_task_regions, log_relevance, select_task, speech_switch_fraction
 
 
 def _contexts():

@@ -104,10 +104,10 @@ def test_recording_holds_every_grouping_step_and_episode(run):
 
 
 def test_distributed_run_matches_run_seed(run, scenario_file):
-    from imitlang.experiment import run_seed
-    from imitlang.hearing import OracleHearing
-    from imitlang.learner import learner_config
-    from imitlang.scenario import load_scenario
+    from imitlang.evaluation.experiment import run_seed
+    from imitlang.evaluation.oracle import OracleHearing
+    from imitlang.learning.learner import learner_config
+    from imitlang.world.scenario import load_scenario
 
     out, run_id, code, _, output = run
     assert code == 0, output[-3000:]
@@ -125,10 +125,10 @@ def test_distributed_run_matches_run_seed(run, scenario_file):
 def test_with_audio_the_learner_hears_for_itself_and_matches_run_seed(tmp_path, scenario_file):
     """The learner learns the speech prototypes from the environment waveforms and encodes every
     utterance itself, with the same result as the single-process experiment."""
-    from imitlang.experiment import run_seed
-    from imitlang.hearing import make_hearing
-    from imitlang.learner import learner_config
-    from imitlang.scenario import load_scenario
+    from imitlang.evaluation.experiment import run_seed
+    from imitlang.evaluation.options import make_hearing
+    from imitlang.learning.learner import learner_config
+    from imitlang.world.scenario import load_scenario
 
     done = subprocess.run(
         [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario_file), "--seed", "1",
@@ -152,7 +152,7 @@ def test_malformed_input_is_reported_and_the_learner_keeps_serving(tmp_path):
 
     import zenoh
 
-    from imitlang.protocol import ErrorMessage, Keys, StatusMessage, decode
+    from imitlang.io.protocol import ErrorMessage, Keys, StatusMessage, decode
     from imitlang.services.bus import client_config
 
     with socket.socket() as s:
@@ -197,8 +197,8 @@ def test_malformed_input_is_reported_and_the_learner_keeps_serving(tmp_path):
 
 
 def test_the_recording_read_back_holds_what_the_results_say(run):
-    """imitlang.recording.load on the merged recording alone gives the run's labels, framings and episodes."""
-    from imitlang.recording import load
+    """imitlang.io.recording.load on the merged recording alone gives the run's labels, framings and episodes."""
+    from imitlang.io.recording import load
 
     out, run_id, code, _, output = run
     assert code == 0, output[-3000:]
@@ -245,11 +245,11 @@ def test_inspect_and_report_from_the_recording(run, tmp_path):
 def test_an_incremental_run_matches_run_seed_incremental_and_records_each_arrival(tmp_path, scenario_file):
     """imitlang run --incremental: the learner groups the demonstrations as they arrive, in the seed's arrival
     order, with the same result as the single-process incremental experiment; the recording has every arrival."""
-    from imitlang.experiment import run_seed
-    from imitlang.hearing import OracleHearing
-    from imitlang.learner import learner_config
-    from imitlang.recording import load
-    from imitlang.scenario import load_scenario
+    from imitlang.evaluation.experiment import run_seed
+    from imitlang.evaluation.oracle import OracleHearing
+    from imitlang.learning.learner import learner_config
+    from imitlang.io.recording import load
+    from imitlang.world.scenario import load_scenario
 
     done = subprocess.run(
         [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario_file), "--seed", "2", "--speech", "oracle",

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
-from imitlang.demonstration import CONTEXT_CHANNELS
-from imitlang.selection import log_relevance
-from imitlang.sharing import RegionPrior, fit_shared_regions, nig_log_evidence, nig_posterior, share_channel
+from imitlang.learning.demonstration import CONTEXT_CHANNELS
+from imitlang.learning.selection import log_relevance
+from imitlang.learning.sharing import RegionPrior, fit_shared_regions, nig_log_evidence, nig_posterior, share_channel
 
 PRIOR = (np.array([0.3]), 0.5, 2.0, np.array([0.8]))  # mu0, kappa0, alpha0, beta0 of one dimension
 
@@ -169,8 +169,8 @@ def _paper2010_like_contexts(rng):
 
 
 def test_speech_verdicts_and_background_regions_agree_over_many_seeds():
-    from imitlang.selection import speech_switch_fraction
-    from imitlang.sharing import speech_background_regions
+    from imitlang.learning.selection import speech_switch_fraction
+    from imitlang.learning.sharing import speech_background_regions
 
     sp = CONTEXT_CHANNELS["speech"]
     right = 0
@@ -185,7 +185,7 @@ def test_speech_verdicts_and_background_regions_agree_over_many_seeds():
 
 
 def test_background_channel_gives_the_untriggered_tasks_one_region_and_the_others_their_own():
-    from imitlang.sharing import with_background_channel
+    from imitlang.learning.sharing import with_background_channel
 
     rng = np.random.default_rng(3)
     contexts, labels, speech = _paper2010_like_contexts(rng)
@@ -222,7 +222,7 @@ def test_tasks_alike_in_a_channel_with_all_its_variance_within_tasks_share_it_ov
 
 
 def test_the_evidence_from_sufficient_statistics_is_the_evidence_of_the_samples():
-    from imitlang.sharing import _log_evidence_of, _statistics
+    from imitlang.learning.sharing import _log_evidence_of, _statistics
 
     rng = np.random.default_rng(8)
     for n in (1, 2, 7):

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from imitlang.speech import (SpeechEncoder, Sound, dtw_distance, kmedoids, make_silence,
-                             mfcc_trajectory, pairwise_dtw, softmax_similarity, spectral_clusters)
+from imitlang.speech import (SpeechEncoder, Sound, dtw_distance, make_silence, mfcc_trajectory, pairwise_dtw, softmax_similarity)
+from imitlang.numerics.clustering import kmedoids, spectral_clusters
 from imitlang.speech.mfcc import plp_cepstra, plp_trajectory, subtract_noise
 
 

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from imitlang.hearing import AudioHearing
+from imitlang.speech.hearing import AudioHearing
 from imitlang.speech import SynthesizerSource, WavDirectorySource, make_source
 
 SYNTH_WORDS = ["flower", "triangle", "point"]
@@ -286,8 +286,8 @@ def test_an_unreadable_recording_is_named_before_anything_starts(tmp_path, capsy
 
 def test_the_paper_variant_hears_as_printed(tmp_path):
     """k-medoids of MFCC trajectories under DTW, the medoids as prototypes, exp(-d / scale) similarities."""
-    from imitlang.hearing import make_hearing
-    from imitlang.scenario import load_scenario
+    from imitlang.evaluation.options import make_hearing
+    from imitlang.world.scenario import load_scenario
     from imitlang.speech.prototypes import PrintedSpeechEncoder, encoder_from_settings
 
     _write_wavs(tmp_path, tuple(f"{w}_ann_{i}.wav" for w in "123456" for i in range(25)), sr=4000)
@@ -307,9 +307,9 @@ def test_the_paper_variant_hears_as_printed(tmp_path):
 
 
 def test_random_trigger_words_differ_by_seed_and_come_from_the_vocabulary():
-    from imitlang.options import random_trigger_words
-    from imitlang.scenario import load_scenario
-    from imitlang.vocabulary import TRIGGER_VOCABULARY
+    from imitlang.evaluation.options import random_trigger_words
+    from imitlang.world.scenario import load_scenario
+    from imitlang.world.vocabulary import TRIGGER_VOCABULARY
 
     scenario = load_scenario("paper2010")
     words = [random_trigger_words(scenario, seed) for seed in range(5)]

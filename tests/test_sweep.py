@@ -11,7 +11,7 @@ import pytest
 
 from deployment import stop_groups
 from imitlang.cli import main
-from imitlang.sweep import Run, grid, rates, read_rows
+from imitlang.evaluation.sweep import Run, grid, rates, read_rows
 
 SMALL = ["--tasks", "2", "--demos-per-task", "2", "--noise", "1", "--scenes-per-task", "1"]
 

@@ -30,7 +30,7 @@ import pytest
 
 from browser import CHROMIUM, BrowserError, Chromium
 from imitlang.cli import main
-from imitlang.recording import load
+from imitlang.io.recording import load
 from teach_session import TeachSession
 
 pytestmark = [pytest.mark.integration,
@@ -53,8 +53,8 @@ def fake_microphone(path, word: str = "flower") -> None:
 def drawn_by_hand(task: str, hand, obj, seed: int, points: int = 150) -> np.ndarray:
     """A person's mouse path for a paper2010 task from ``hand``, as the simulated demonstrator draws it
     (``"a"``: a circle round the object, ``"c"``: a square on the table), thinned to about ``points``."""
-    from imitlang.demonstrator import demonstrate
-    from imitlang.scenario import load_scenario
+    from imitlang.world.hand_paths import demonstrate
+    from imitlang.world.scenario import load_scenario
 
     scenario = load_scenario("paper2010")
     spec = next(t for t in scenario.tasks if t.name == task)

@@ -1,4 +1,4 @@
-"""The teaching page's pieces that are neither web nor bus (imitlang.teaching)."""
+"""The teaching page's pieces that are neither web nor bus (imitlang.io.teaching)."""
 
 from __future__ import annotations
 
@@ -9,17 +9,16 @@ import numpy as np
 import pytest
 import soundfile
 
-from imitlang.dataset import make_demonstrations
-from imitlang.hearing import OracleHearing
-from imitlang.random_scenario import random_scenario
-from imitlang.recorded import read_demonstrations
-from imitlang.scenario import load_scenario
-from imitlang.seeds import SeedStreams
+from imitlang.evaluation.dataset import make_demonstrations
+from imitlang.evaluation.oracle import OracleHearing
+from imitlang.world.random_scenario import random_scenario
+from imitlang.io.demonstration_files import read_demonstrations
+from imitlang.world.scenario import load_scenario
+from imitlang.numerics.seeds import SeedStreams
 from imitlang.speech.sound import Sound
 from imitlang.speech.sources import WavDirectorySource
 from imitlang.speech.prototypes import encoder_from_settings
-from imitlang.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand,
-                               environment_of, random_hand_start, random_object, read_wav, table_of)
+from imitlang.io.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand, environment_of, random_hand_start, random_object, read_wav, table_of)
 
 
 def wav_bytes(wave, rate, channels=1) -> bytes:

@@ -3,8 +3,8 @@
 What it measures
 ----------------
 For each seed it builds the learner's environment exactly as an experiment
-does (``SeedStreams.from_seed(seed)`` of ``imitlang.seeds``, formerly
-``imitlang.experiment``: the 50 environment
+does (``SeedStreams.from_seed(seed)`` of ``imitlang.numerics.seeds``, formerly
+``imitlang.evaluation.experiment``: the 50 environment
 sounds drawn by ``source.environment_sample(50, trigger_words, streams.speech)``
 on a fresh source, the first use of the speech stream in an experiment),
 computes the distance matrix ``SpeechEncoder.fit`` clusters (``dc``: with the
@@ -12,7 +12,7 @@ source's ``encoder_options``; ``cluster_features="power"`` -> pairwise DTW of
 the power-law cepstra, ``"same"`` -> pairwise DTW of the encoding features),
 and partitions it into k=3 clusters with
 
-* ``project``: :func:`imitlang.speech.prototypes.spectral_clusters` (with
+* ``project``: :func:`imitlang.numerics.clustering.spectral_clusters` (with
   ``streams.prototypes``, the encoder's stream in an experiment, and the
   encoder's ``n_neighbors`` / ``n_restarts``): exactly the labels the
   experiment's encoder gets;
@@ -82,7 +82,8 @@ try:  # the package is being restructured: make_source moved from speech.pipelin
     from imitlang.speech.sources import make_source  # noqa: E402
 except ImportError:
     from imitlang.speech.pipeline import make_source  # noqa: E402
-from imitlang.speech.prototypes import SpeechEncoder, spectral_clusters  # noqa: E402
+from imitlang.speech.prototypes import SpeechEncoder  # noqa: E402
+from imitlang.numerics.clustering import spectral_clusters
 
 K = 3
 N_ENVIRONMENT = 50
@@ -101,7 +102,7 @@ SOURCES = {
 
 def seed_streams(seed):
     """The experiment's independent streams of one seed (speech, prototypes)."""
-    for module in ("imitlang.seeds", "imitlang.experiment"):
+    for module in ("imitlang.numerics.seeds", "imitlang.evaluation.experiment"):
         try:
             streams = __import__(module, fromlist=["SeedStreams"]).SeedStreams.from_seed(seed)
             return streams.speech, streams.prototypes

@@ -13,14 +13,14 @@ Run::
 import sys, json, itertools, time, collections, dataclasses
 import numpy as np
 from concurrent.futures import ProcessPoolExecutor
-from imitlang.sweep import Run
-from imitlang.learner import learner_config
-from imitlang.hearing import OracleHearing
-from imitlang.dataset import make_demonstrations
-from imitlang.seeds import SeedStreams
-from imitlang.metrics import adjusted_rand_index
-from imitlang.grouping import group
-from imitlang.scenario import load_scenario
+from imitlang.evaluation.sweep import Run
+from imitlang.learning.learner import learner_config
+from imitlang.evaluation.oracle import OracleHearing
+from imitlang.evaluation.dataset import make_demonstrations
+from imitlang.numerics.seeds import SeedStreams
+from imitlang.evaluation.metrics import adjusted_rand_index
+from imitlang.learning.grouping import group
+from imitlang.world.scenario import load_scenario
 
 def scenario_of(spec):
     kind = spec[0]

@@ -14,20 +14,20 @@ Run::
 import sys, json, itertools, time, collections
 import numpy as np
 from concurrent.futures import ProcessPoolExecutor
-from imitlang.sweep import Run
-from imitlang.learner import learner_config, Learner
-from imitlang.hearing import make_hearing
-from imitlang.dataset import make_demonstrations, make_scenes
-from imitlang.seeds import SeedStreams
-from imitlang.metrics import adjusted_rand_index
-from imitlang.scoring import majority_labels
+from imitlang.evaluation.sweep import Run
+from imitlang.learning.learner import learner_config, Learner
+from imitlang.evaluation.options import make_hearing
+from imitlang.evaluation.dataset import make_demonstrations, make_scenes
+from imitlang.numerics.seeds import SeedStreams
+from imitlang.evaluation.metrics import adjusted_rand_index
+from imitlang.evaluation.scoring import majority_labels
 
 def one(args):
     T, D, noise, seed, variant = args
     import os
     speech = os.environ.get("SPEECH", "oracle")
     if T == 0:
-        from imitlang.scenario import load_scenario
+        from imitlang.world.scenario import load_scenario
         sc = load_scenario("paper2010")
     else:
         sc = Run(T, D, noise, variant, speech, seed).scenario()

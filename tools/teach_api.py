@@ -24,8 +24,8 @@ import urllib.request
 
 import numpy as np
 
-from imitlang.demonstrator import demonstrate
-from imitlang.scenario import load_scenario
+from imitlang.world.hand_paths import demonstrate
+from imitlang.world.scenario import load_scenario
 
 
 def main() -> None:

@@ -2,7 +2,7 @@
 
 Runs ``imitlang run`` once per variant (the same seed, so the same
 demonstrations and initial memberships), reads both recordings back with
-:func:`imitlang.recording.load`, prints what each found, and plots the
+:func:`imitlang.io.recording.load`, prints what each found, and plots the
 certainty of the memberships over the grouping steps (the paper's figure 2)
 for both::
 
@@ -24,8 +24,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from imitlang.recording import load  # noqa: E402
-from imitlang.report import format_summary, summary  # noqa: E402
+from imitlang.io.recording import load  # noqa: E402
+from imitlang.evaluation.report import format_summary, summary  # noqa: E402
 
 VARIANTS = ("default", "paper")
 

@@ -12,7 +12,7 @@ Why not the unweighted pattern normalised by path length: it lets the path
 linger in cheap regions, so that two different words that share a long
 stretch of similar frames look alike (docs/speech.md measures both).
 
-The distance runs compiled (:mod:`imitlang.jit`: frame costs and the
+The distance runs compiled (:mod:`imitlang.numerics.jit`: frame costs and the
 accumulation in one pass, two rows of memory); the alignment itself, which
 the barycentre needs, comes from ``librosa.sequence.dtw`` (numba, imported
 lazily), which ``dtw_distance(..., compiled=False)`` also uses, the plain
@@ -30,7 +30,7 @@ References
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from ..jit import njit
+from imitlang.numerics.jit import njit
 
 _STEP_WEIGHTS = np.array([2.0, 1.0, 1.0])  # for librosa's steps (1,1), (0,1), (1,0)
 

@@ -1,0 +1,364 @@
+"""``imitlang bench``: the speeds that matter, measured against the peers in the same run.
+
+Every number is a median over repetitions after a warm-up, on this machine,
+in milliseconds unless its name says otherwise; nothing is asserted (the
+targets are in ``docs/benchmarks.md``). The peers are ``gmr`` (Fabisch)
+for the local GMM fit and regression and ``dtaidistance`` (C) for DTW;
+they come with the ``bench`` and ``dev`` extras.
+
+- ``grouping_paper2010_ms``: :func:`imitlang.learning.grouping.group` (50 steps) on
+  paper2010's 20 demonstrations, seed 0, default variant;
+- ``grouping_scaling``: the same with paper2010's tasks and D / 5
+  demonstrations each, ``{"demos", "ms", "ari"}`` per D, and
+  ``grouping_exponent``, the slope of log time against log D;
+- ``incremental_add_ms`` against ``grouping_ms``: one arrival after 100
+  demonstrations (:func:`imitlang.learning.grouping.regroup`) against grouping the
+  101 from scratch;
+- ``ilogmr_tick_ms``: one ILO-GMR control step at states of the
+  demonstrations (N nearest samples, EM for M Gaussians, GMR);
+- ``local_fit_ms``, ``local_fit_vs_gmr_speedup`` and
+  ``local_fit_vs_gmr_error_ratio``: local data sets as ILO-GMR builds them
+  (the N samples of a task nearest a state of one of its demonstrations,
+  that demonstration left out), fitted with M = 2 and regressed at the
+  state by ours and by ``gmr`` (``GMM.from_samples`` + ``predict``); the
+  error is the distance of the predicted output to the left-out
+  demonstration's true output there, and the ratio is ours over ``gmr``'s;
+- ``dtw_pair_ms`` and ``dtw_vs_dtaidistance_ratio``: two recorded
+  utterances' trajectories exactly as the encoder builds them
+  (recorded-speech settings; the Free Spoken Digit Dataset beside the
+  repository when it is there, synthesized utterances otherwise, named in
+  ``speech_utterances``), :func:`imitlang.speech.dtw.dtw_distance` and
+  ``dtaidistance.dtw_ndim.distance_fast`` on the same arrays (a ratio above
+  1: ours is slower; dtaidistance's step pattern differs, so only the time
+  is compared);
+- ``speech_encode_ms``: one utterance, recorded-speech settings, the
+  default encoder (MFCC and PLP cepstra, DTW to the k prototypes);
+- ``evaluate_seed_s``: one paper2010 seed in this process after a warm-up
+  seed, synthesizer speech (hearing, grouping, 20 reproductions);
+- ``run_seed0_s``: ``imitlang run --seed 0`` from the command to its exit,
+  processes included (not with ``--quick``).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["run_bench", "median_ms", "SCALING_DEMOS", "QUICK_SCALING_DEMOS"]
+
+SCALING_DEMOS = (20, 40, 80, 200, 400)
+QUICK_SCALING_DEMOS = (20, 40, 80)
+
+
+def median_ms(fn, repeat: int, warmup: int = 1) -> float:
+    """Median wall time of ``fn()`` in milliseconds, after ``warmup`` calls."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(times))
+
+
+def _paper2010(per_task: int | None = None):
+    from imitlang.world.scenario import load_scenario
+
+    scenario = load_scenario("paper2010")
+    if per_task is None:
+        return scenario
+    return scenario.model_copy(update={"tasks": [t.model_copy(update={"demonstrations": per_task})
+                                                 for t in scenario.tasks]})
+
+
+def _demonstrations(scenario, seed: int = 0):
+    from .dataset import make_demonstrations
+    from .oracle import OracleHearing
+    from imitlang.numerics.seeds import SeedStreams
+
+    return make_demonstrations(scenario, OracleHearing(scenario.trigger_words), SeedStreams.from_seed(seed))
+
+
+def bench_grouping(scaling: tuple[int, ...], repeat: int, progress) -> dict:
+    from imitlang.learning.grouping import group
+    from imitlang.learning.learner import learner_config
+    from .metrics import adjusted_rand_index
+
+    config = learner_config("default").grouping
+    demos, _ = _demonstrations(_paper2010())
+    paper = median_ms(lambda: group(demos, config, np.random.default_rng(0)), repeat)
+    rows = []
+    for d in scaling:
+        demos, plan = _demonstrations(_paper2010(max(d // 5, 1)))
+        result = {}
+
+        def once():
+            result["r"] = group(demos, config, np.random.default_rng(0))
+
+        ms = median_ms(once, repeat if len(demos) <= 40 else 1, warmup=1 if len(demos) <= 80 else 0)
+        ari = float(adjusted_rand_index([t.name for t in plan], result["r"].labels))
+        rows.append({"demos": len(demos), "ms": ms, "ari": ari})
+        progress(f"grouping {len(demos)} demonstrations: {ms:.0f} ms, ARI {ari:.3f}")
+    slope = float(np.polyfit(np.log([r["demos"] for r in rows]), np.log([r["ms"] for r in rows]), 1)[0])
+    return {"grouping_paper2010_ms": paper, "grouping_scaling": rows, "grouping_exponent": slope}
+
+
+def bench_incremental(n_held: int = 100) -> dict:
+    """One arrival after ``n_held`` demonstrations (paper2010's tasks): :func:`imitlang.learning.grouping.regroup`
+    from the grouping of those held, against grouping all of them from scratch."""
+    from imitlang.learning.grouping import group, regroup
+    from imitlang.learning.learner import learner_config
+
+    config = learner_config("default").grouping
+    demos, _ = _demonstrations(_paper2010(n_held // 5 + 1))
+    held = demos[:n_held + 1]
+    previous = group(held[:-1], config, np.random.default_rng(0))
+    t = time.perf_counter()
+    regroup(held, previous, config, np.random.default_rng(1))
+    add = time.perf_counter() - t
+    t = time.perf_counter()
+    group(held, config, np.random.default_rng(0))
+    batch = time.perf_counter() - t
+    return {"incremental_add_ms": 1e3 * add, "grouping_ms": 1e3 * batch, "incremental_held": n_held,
+            "incremental_vs_grouping": add / batch}
+
+
+def _learned_paper2010():
+    from imitlang.learning.learner import Learner, learner_config
+
+    demos, _ = _demonstrations(_paper2010())
+    learner = Learner(learner_config("default"), np.random.default_rng(0), 0)
+    for d in demos:
+        learner.add_demonstration(d)
+    learner.learn()
+    return learner
+
+
+def bench_ilogmr(learner, rng: np.random.Generator, repeat: int) -> dict:
+    policy = learner.policy(0, 0)
+    member = learner.demonstrations[learner.tasks[0].members[0]]
+    states = [(policy.hand[i], np.zeros(2), member.object_position) for i in rng.integers(len(policy.hand),
+                                                                                          size=repeat + 5)]
+    it = iter(states)
+    return {"ilogmr_tick_ms": median_ms(lambda: policy.step(*next(it)), repeat, warmup=5)}
+
+
+def local_data_sets(learner, n_sets: int, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """``(samples, query, true_output)``: the N samples of a task nearest a state of one of its
+    demonstrations, that demonstration left out; shapes (N, n_inputs + 3), (n_inputs,), (3,)."""
+    from scipy.spatial import cKDTree
+
+    sets = []
+    tasks = [t for t in learner.tasks if len(t.members) >= 2]
+    while len(sets) < n_sets:
+        task = tasks[len(sets) % len(tasks)]
+        left_out = int(rng.choice(task.members))
+        others = [learner.demonstrations[i] for i in task.members if i != left_out]
+        inputs = np.vstack([d.task_space(task.framing, learner.config.grouping.velocity_weight) for d in others])
+        outputs = np.vstack([d.outputs for d in others])
+        demo = learner.demonstrations[left_out]
+        s = int(rng.integers(demo.n_samples))
+        query = demo.task_space(task.framing, learner.config.grouping.velocity_weight)[s]
+        _, near = cKDTree(inputs).query(query, k=min(learner.config.n_neighbours, len(inputs)))
+        sets.append((np.hstack([inputs[near], outputs[near]]), query, demo.outputs[s]))
+    return sets
+
+
+def bench_local_fit(learner, rng: np.random.Generator, n_sets: int) -> dict:
+    from gmr import GMM as PeerGMM
+
+    from imitlang.learning.gmm import fit_gmm
+    from imitlang.learning.gmr import regress
+
+    sets = local_data_sets(learner, n_sets, rng)
+    n_inputs = len(sets[0][1])
+    m = learner.config.n_components
+    inputs = np.arange(n_inputs)
+
+    def ours(data):
+        samples, query, _ = data
+        return regress(fit_gmm(samples, m, rng), query, n_inputs)
+
+    def peer(data):
+        samples, query, _ = data
+        gmm = PeerGMM(n_components=m, random_state=int(rng.integers(2**31)))
+        gmm.from_samples(samples)
+        return gmm.predict(inputs, query[None, :])[0]
+
+    times, errors = {"ours": [], "peer": []}, {"ours": [], "peer": []}
+    for fn in (ours, peer):  # warm-up: compilation, imports
+        fn(sets[0])
+    for data in sets:
+        for name, fn in (("ours", ours), ("peer", peer)):
+            t = time.perf_counter()
+            out = fn(data)
+            times[name].append(time.perf_counter() - t)
+            errors[name].append(float(np.linalg.norm(out - data[2])))
+    ours_ms, peer_ms = 1e3 * np.median(times["ours"]), 1e3 * np.median(times["peer"])
+    return {"local_fit_ms": float(ours_ms), "local_fit_gmr_ms": float(peer_ms),
+            "local_fit_vs_gmr_speedup": float(peer_ms / ours_ms),
+            "local_fit_vs_gmr_error_ratio": float(np.mean(errors["ours"]) / np.mean(errors["peer"])),
+            "local_fit_sets": len(sets)}
+
+
+#: Recorded speech the bench uses when it is there (the Free Spoken Digit Dataset beside the repository).
+FSDD = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "fsdd" / "recordings"
+
+
+def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path | None = None) -> dict:
+    """Encoding and DTW on recorded utterances (``speech_dir``, or FSDD when present), else synthesized ones."""
+    from dtaidistance import dtw_ndim
+
+    from imitlang.speech.hearing import AudioHearing
+    from imitlang.speech.dtw import dtw_distance
+    from imitlang.speech.prototypes import SpeechEncoder
+    from imitlang.speech.sources import WavDirectorySource, make_source
+
+    folder = Path(speech_dir) if speech_dir else (FSDD if FSDD.is_dir() else None)
+    if folder is not None:
+        source = make_source("directory", path=folder)
+        words = sorted(source.words())[:3]
+    else:
+        source, words = make_source("synthesizer"), ["flower", "triangle", "point"]
+    hearing = AudioHearing(source, words)
+    hearing.hear_demonstrations([], rng)
+    sounds = [source.utterance(words[i % 3], rng) for i in range(repeat + 1)]
+    recorded = SpeechEncoder(k=hearing.encoder.k, **WavDirectorySource.encoder_options)
+    recorded.fit(hearing.environment, rng)
+    it = iter(sounds)
+    encode = median_ms(lambda: recorded.encode(next(it)), repeat)
+    a, b = recorded.trajectory(sounds[0]), recorded.trajectory(sounds[1])
+    ours = median_ms(lambda: dtw_distance(a, b), 10 * repeat, warmup=3)
+    peer = median_ms(lambda: dtw_ndim.distance_fast(a, b), 10 * repeat, warmup=3)
+    return {"speech_encode_ms": encode, "speech_utterances": "synthesizer" if folder is None else str(folder),
+            "speech_utterance_s": float(np.median([len(x.wave) / x.sample_rate for x in sounds])),
+            "dtw_pair_ms": ours, "dtw_dtaidistance_ms": peer, "dtw_vs_dtaidistance_ratio": ours / peer,
+            "dtw_frames": [len(a), len(b)], "dtw_dims": int(a.shape[1])}
+
+
+def bench_evaluate_seed() -> dict:
+    from .experiment import run_seed
+    from .options import make_hearing
+    from imitlang.learning.learner import learner_config
+
+    scenario = _paper2010()
+    config = learner_config("default")
+
+    def once(seed):
+        run_seed(scenario, seed, config, make_hearing(scenario, "audio"))
+
+    once(1)  # warm-up: imports, compilation, the synthesizer
+    t = time.perf_counter()
+    once(0)
+    return {"evaluate_seed_s": time.perf_counter() - t}
+
+
+def bench_run_seed0() -> dict:
+    with tempfile.TemporaryDirectory() as out:
+        t = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", "imitlang", "run", "--seed", "0", "--out", out, "--run-id",
+                               "bench", "--quiet"], capture_output=True, text=True, timeout=900)
+        seconds = time.perf_counter() - t
+        results = Path(out) / "bench.json"
+        why = json.loads(results.read_text()).get("reason", "") if results.exists() else ""
+    if done.returncode != 0:
+        raise RuntimeError(f"imitlang run --seed 0 failed ({done.returncode}): {why or done.stderr.strip()[-500:]}")
+    return {"run_seed0_s": seconds}
+
+
+def _versions() -> dict:
+    from importlib.metadata import version
+
+    return {name: version(name) for name in ("numpy", "scipy", "gmr", "dtaidistance", "librosa", "numba")}
+
+
+def print_table(r: dict, out=sys.stdout) -> None:
+    """The numbers beside their targets (``docs/benchmarks.md``)."""
+    rows = [
+        ("grouping paper2010 (20 demos, 50 steps)", f"{r['grouping_paper2010_ms']:.1f} ms", "<= 15 ms"),
+        *[(f"grouping {s['demos']} demos", f"{s['ms']:.0f} ms, ARI {s['ari']:.3f}",
+           "<= 5 s, ARI >= 0.98" if s["demos"] == 400 else "") for s in r["grouping_scaling"]],
+        ("grouping exponent (log time / log D)", f"{r['grouping_exponent']:.2f}", ""),
+        (f"incremental: one arrival after {r['incremental_held']}", f"{r['incremental_add_ms']:.0f} ms", ""),
+        (f"  grouping all {r['incremental_held'] + 1} from scratch", f"{r['grouping_ms']:.0f} ms", ""),
+        ("  ratio", f"{r['incremental_vs_grouping']:.3f}", "<= 0.1"),
+        ("ILO-GMR tick", f"{r['ilogmr_tick_ms']:.3f} ms", "<= 0.2 ms"),
+        (f"local fit + GMR, ours (median of {r['local_fit_sets']})", f"{r['local_fit_ms']:.3f} ms", ""),
+        ("local fit + GMR, gmr (peer)", f"{r['local_fit_gmr_ms']:.3f} ms", ""),
+        ("  speedup over gmr", f"{r['local_fit_vs_gmr_speedup']:.1f}x", ">= 10x"),
+        ("  error ratio, ours / gmr", f"{r['local_fit_vs_gmr_error_ratio']:.3f}", "<= 1.05"),
+        (f"DTW {r['dtw_frames'][0]}x{r['dtw_frames'][1]} frames, {r['dtw_dims']} dims, ours",
+         f"{r['dtw_pair_ms']:.3f} ms", ""),
+        ("DTW, dtaidistance (peer)", f"{r['dtw_dtaidistance_ms']:.3f} ms", ""),
+        ("  ratio ours / dtaidistance", f"{r['dtw_vs_dtaidistance_ratio']:.2f}", "<= 1.5"),
+        (f"speech encode, recorded settings ({r['speech_utterance_s']:.2f} s utterances)",
+         f"{r['speech_encode_ms']:.2f} ms", "<= 3 ms"),
+        ("evaluate one paper2010 seed (synthesizer)", f"{r['evaluate_seed_s']:.1f} s", "<= 4 s"),
+        ("imitlang run --seed 0", "-" if r.get("run_seed0_s") is None else f"{r['run_seed0_s']:.1f} s", "<= 15 s"),
+    ]
+    width = max(len(a) for a, _, _ in rows)
+    for name, value, target in rows:
+        print(f"{name:<{width}}  {value:>22}  {target}", file=out)
+    print("versions: " + ", ".join(f"{k} {v}" for k, v in r["versions"].items()), file=out)
+
+
+def plot_scaling(rows: list[dict], exponent: float, path: str | Path) -> None:
+    """Log-log plot of grouping time against the number of demonstrations (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = np.array([r["demos"] for r in rows], float)
+    ms = np.array([r["ms"] for r in rows], float)
+    fig, ax = plt.subplots(figsize=(5, 3.6), dpi=120)
+    ax.loglog(d, ms / 1e3, "o-", label=f"grouping, 50 steps (slope {exponent:.2f})")
+    ax.axhline(5.0, color="grey", ls="--", lw=0.8, label="target at 400: 5 s")
+    ax.set_xlabel("demonstrations (paper2010's five tasks)")
+    ax.set_ylabel("seconds")
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run_bench(repeat: int = 20, seed: int = 0, quick: bool = False, json_path: str | None = None,
+              plot_path: str | None = None) -> dict:
+    """Run every benchmark, print the table, and write the JSON and the plot when asked."""
+    rng = np.random.default_rng(seed)
+
+    def progress(text: str) -> None:
+        print(f"[bench] {text}", file=sys.stderr, flush=True)
+
+    results: dict = {"quick": quick, "versions": _versions()}
+    progress("grouping")
+    results.update(bench_grouping(QUICK_SCALING_DEMOS if quick else SCALING_DEMOS, 3 if quick else repeat // 4 or 1,
+                                  progress))
+    progress("incremental grouping: one arrival after 100")
+    results.update(bench_incremental())
+    learner = _learned_paper2010()
+    progress("ILO-GMR and the local fits")
+    results.update(bench_ilogmr(learner, rng, 50 if quick else 10 * repeat))
+    results.update(bench_local_fit(learner, rng, 200))
+    progress("speech")
+    results.update(bench_speech(rng, 10 if quick else repeat))
+    progress("one evaluate seed")
+    results.update(bench_evaluate_seed())
+    results["run_seed0_s"] = None
+    if not quick:
+        progress("imitlang run --seed 0")
+        results.update(bench_run_seed0())
+    print_table(results)
+    if json_path:
+        Path(json_path).write_text(json.dumps(results, indent=2) + "\n")
+    if plot_path:
+        plot_scaling(results["grouping_scaling"], results["grouping_exponent"], plot_path)
+    return results
