@@ -19,8 +19,17 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from imitlang.evaluation.options import (add_experiment_options, experiment_setup, non_negative_float, non_negative_int, parse_floats, parse_seeds, positive_int, split_list)
 from imitlang.evaluation.baselines import METHODS
+from imitlang.evaluation.options import (
+    add_experiment_options,
+    experiment_setup,
+    non_negative_float,
+    non_negative_int,
+    parse_floats,
+    parse_seeds,
+    positive_int,
+    split_list,
+)
 from imitlang.world.scenario import ScenarioError, builtin_scenarios, load_scenario
 
 __all__ = ["main", "build_parser"]
@@ -135,9 +144,9 @@ def cmd_speech_eval(args: argparse.Namespace) -> int:
 def cmd_group(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from imitlang.learning.learner import learner_config
     from imitlang.evaluation.metrics import adjusted_rand_index
     from imitlang.io.demonstration_files import RecordingError, group_recorded, read_demonstrations
+    from imitlang.learning.learner import learner_config
 
     try:
         demos = read_demonstrations(args.file)

@@ -29,8 +29,21 @@ from typing import Any, Callable
 
 import zenoh
 
+from imitlang.io.protocol import (
+    MAX_PAYLOAD_BYTES,
+    Ack,
+    Control,
+    ErrorMessage,
+    Keys,
+    Message,
+    ProcessInfo,
+    ProtocolError,
+    StatusMessage,
+    decode,
+    encode,
+)
+
 from .role_options import DEFAULT_GRACE
-from imitlang.io.protocol import (MAX_PAYLOAD_BYTES, Ack, Control, ErrorMessage, Keys, Message, ProcessInfo, ProtocolError, StatusMessage, decode, encode)
 
 __all__ = ["client_config", "router_config", "Service", "Item", "Peers", "log", "RELIABLE", "ALL_REPLIES"]
 
@@ -321,7 +334,8 @@ class Service:
     def _reply_status(self, query: zenoh.Query) -> None:
         status = StatusMessage(**self.info.model_dump(), state=self.state, errors=self.errors,
                                refusals=dict(self.refusals), **self.status_extra())
-        # under its own key: the query's may be a wildcard (status/*), which the access control does not let it answer on
+        # under its own key: the query's may be a wildcard (status/*), which the access control does not let it
+        # answer on
         query.reply(self.keys.status(self.role), encode(status), encoding=zenoh.Encoding.APPLICATION_JSON)
 
     # -- closing --------------------------------------------------------

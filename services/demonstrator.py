@@ -34,11 +34,31 @@ import numpy as np
 from imitlang.evaluation.dataset import make_demonstrations, make_scenes
 from imitlang.evaluation.metrics import adjusted_rand_index
 from imitlang.evaluation.options import experiment_setup
-from imitlang.io.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeScore, EpisodeSetup, ExperimentSetup, LearnerHoldings, LearnRequest, LearnResult, ProcessInfo, ProtocolError, SceneMessage, SelectionMessage, SoundMessage, StatusMessage, StopRule, Utterance, decode)
-from imitlang.io.recording import Recorder
-from imitlang.world.ideal_shape import IdealShape
 from imitlang.evaluation.scoring import majority_labels, score_episode, seed_record
+from imitlang.io.protocol import (
+    Ack,
+    Control,
+    DemonstrationMessage,
+    EpisodeOutcome,
+    EpisodeScore,
+    EpisodeSetup,
+    ExperimentSetup,
+    LearnerHoldings,
+    LearnRequest,
+    LearnResult,
+    ProcessInfo,
+    ProtocolError,
+    SceneMessage,
+    SelectionMessage,
+    SoundMessage,
+    StatusMessage,
+    StopRule,
+    Utterance,
+    decode,
+)
+from imitlang.io.recording import Recorder
 from imitlang.numerics.seeds import SeedStreams, episode_rng
+from imitlang.world.ideal_shape import IdealShape
 
 from .bus import ALL_REPLIES, Item, Peers, Service, log
 

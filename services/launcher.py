@@ -37,8 +37,8 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from imitlang.io.recording import save_blueprint
 from imitlang.evaluation.results import ORACLE_NOTE, print_episodes, print_results
+from imitlang.io.recording import save_blueprint
 
 ROLES = ("learner", "robot", "demonstrator")
 #: Roles started again when they exit while the demonstrator runs.

@@ -32,10 +32,22 @@ from dataclasses import replace
 
 import numpy as np
 
+from imitlang.io.protocol import (
+    DemonstrationMessage,
+    ExperimentSetup,
+    LearnedTaskMessage,
+    LearnerHoldings,
+    LearnRequest,
+    LearnResult,
+    RobotCommand,
+    RobotState,
+    SceneMessage,
+    SelectionMessage,
+    SoundMessage,
+)
+from imitlang.io.recording import Recorder
 from imitlang.learning.demonstration import Demonstration, context_vector
 from imitlang.learning.learner import Learner, learner_config
-from imitlang.io.protocol import (DemonstrationMessage, ExperimentSetup, LearnedTaskMessage, LearnerHoldings, LearnRequest, LearnResult, RobotCommand, RobotState, SceneMessage, SelectionMessage, SoundMessage)
-from imitlang.io.recording import Recorder
 from imitlang.numerics.seeds import SeedStreams
 
 from .bus import Item, Peers, Service, log

@@ -26,9 +26,9 @@ from collections import deque
 
 import numpy as np
 
-from imitlang.world.control import Episode, StopRule
 from imitlang.io.protocol import EpisodeOutcome, EpisodeSetup, RobotCommand, RobotState, encode
 from imitlang.io.recording import Recorder
+from imitlang.world.control import Episode, StopRule
 from imitlang.world.simulated_robot import SimulatedRobot
 
 from .bus import Item, Peers, Service, log

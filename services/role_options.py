@@ -53,7 +53,8 @@ def add_credentials_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tls-cert", default=None, help="the router's certificate (PEM), signed by --tls-ca")
     parser.add_argument("--tls-key", default=None, help="the router's private key (PEM)")
     parser.add_argument("--mount", default=None, metavar="PATH",
-                        help="where DIR is mounted for the processes that read it (a container): paths inside start there")
+                        help="where DIR is mounted for the processes that read it (a container): "
+                             "paths inside start there")
 
 
 def add_learner_options(parser: argparse.ArgumentParser) -> None:
@@ -108,7 +109,8 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
                         help="seconds a role may be missing before the run counts it as gone (default %(default)s)")
     parser.add_argument("--incremental", action="store_true",
-                        help="the learner groups the demonstrations as they arrive, one at a time (default: all at once)")
+                        help="the learner groups the demonstrations as they arrive, one at a time "
+                             "(default: all at once)")
     parser.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
                         help="stream every process live to a Rerun viewer: a new one, or the one at URL "
                              "(rerun+http://HOST:PORT/proxy); the .rrd files are written as well")

@@ -39,13 +39,40 @@ from pathlib import Path
 
 import numpy as np
 
-from imitlang.world.control import CHECK_EVERY
+from imitlang.io.protocol import (
+    Ack,
+    Control,
+    DemonstrationMessage,
+    EpisodeOutcome,
+    EpisodeSetup,
+    ExperimentSetup,
+    LearnRequest,
+    LearnResult,
+    ProtocolError,
+    RobotState,
+    SceneMessage,
+    SelectionMessage,
+    SoundMessage,
+    Utterance,
+    decode,
+)
+from imitlang.io.teaching import (
+    TaughtDemonstration,
+    TeachingError,
+    TeachingSession,
+    check_word,
+    drawn_hand,
+    environment_of,
+    random_hand_start,
+    random_object,
+    read_wav,
+    table_of,
+)
 from imitlang.learning.learner import learner_config
-from imitlang.io.protocol import (Ack, Control, DemonstrationMessage, EpisodeOutcome, EpisodeSetup, ExperimentSetup, LearnRequest, LearnResult, ProtocolError, RobotState, SceneMessage, SelectionMessage, SoundMessage, Utterance, decode)
-from imitlang.world.scenario import load_scenario
 from imitlang.speech.mfcc import COMMON_RATE
 from imitlang.speech.sound import Sound, make_silence
-from imitlang.io.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand, environment_of, random_hand_start, random_object, read_wav, table_of)
+from imitlang.world.control import CHECK_EVERY
+from imitlang.world.scenario import load_scenario
 
 from .bus import Service, log
 

@@ -102,7 +102,8 @@ class Chromium:
             if "id" in data and data["id"] in self._pending:
                 self._pending.pop(data["id"]).set_result(data)
             elif data.get("method") == "Runtime.consoleAPICalled":
-                self.console.append(" ".join(str(a.get("value", a.get("description", ""))) for a in data["params"]["args"]))
+                args = data["params"]["args"]
+                self.console.append(" ".join(str(a.get("value", a.get("description", ""))) for a in args))
             elif data.get("method") == "Runtime.exceptionThrown":
                 self.console.append("exception: " + data["params"]["exceptionDetails"].get("text", "")
                                     + " " + str(data["params"]["exceptionDetails"].get("exception", {})
@@ -126,7 +127,8 @@ class Chromium:
         """The value of a JavaScript expression in the page (promises awaited)."""
         result = await self.send("Runtime.evaluate", expression=expression, returnByValue=True, awaitPromise=True)
         if "exceptionDetails" in result:
-            raise BrowserError(f"{expression[:80]}: {result['exceptionDetails'].get('exception', {}).get('description')}")
+            problem = result["exceptionDetails"].get("exception", {}).get("description")
+            raise BrowserError(f"{expression[:80]}: {problem}")
         return result["result"].get("value")
 
     async def wait_for(self, expression: str, timeout: float = 60.0, what: str | None = None):

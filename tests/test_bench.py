@@ -6,7 +6,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from deployment import ENV, ROOT
 
 KEYS = {"grouping_paper2010_ms", "grouping_scaling", "grouping_exponent", "ilogmr_tick_ms", "local_fit_ms",
@@ -28,8 +27,8 @@ def test_local_data_sets_leave_the_demonstration_out():
 @pytest.mark.slow
 def test_quick_bench_writes_every_number_and_the_plot(tmp_path):
     out, png = tmp_path / "bench.json", tmp_path / "scaling.png"
-    done = subprocess.run([sys.executable, "-m", "imitlang", "bench", "--quick", "--json", str(out), "--plot", str(png)],
-                          cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=600)
+    done = subprocess.run([sys.executable, "-m", "imitlang", "bench", "--quick", "--json", str(out),
+                           "--plot", str(png)], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads(out.read_text())
     assert KEYS <= set(results)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from imitlang.world.control import CHECK_EVERY, EPISODE_LAPS, Episode, StopRule, reproduce
-from imitlang.world.simulated_robot import SimulatedRobot
 from imitlang.world.shapes import laps_traced, outline
+from imitlang.world.simulated_robot import SimulatedRobot
 
 CENTER = np.array([1.0, -0.5])
 RADIUS = 0.5

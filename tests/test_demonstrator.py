@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from imitlang.learning.demonstration import Demonstration
-from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region, shape_in_table
 from imitlang.evaluation.metrics import reproduction_quality
-from imitlang.world.ideal_shape import IdealShape
+from imitlang.learning.demonstration import Demonstration
 from imitlang.learning.policy import policy_outputs
+from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region
+from imitlang.world.ideal_shape import IdealShape
 from imitlang.world.scenario import load_scenario
 
 SCENARIO = load_scenario("paper2010")

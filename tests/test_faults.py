@@ -16,7 +16,6 @@ import sys
 import time
 
 import pytest
-
 from deployment import ENV, ROOT, Deployment, pids_matching, same_results
 
 pytestmark = pytest.mark.integration

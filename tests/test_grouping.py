@@ -6,7 +6,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from imitlang.learning.grouping import (GroupingConfig, few_tasks_update, tasks_of, floor_and_normalize, framing_factors, framing_preference, framing_update, grouping_step, join_fragments, policy_update, policy_weights, task_framings, weighted_mean_error)
+from imitlang.learning.grouping import (
+    GroupingConfig,
+    few_tasks_update,
+    floor_and_normalize,
+    framing_factors,
+    framing_preference,
+    framing_update,
+    grouping_step,
+    join_fragments,
+    policy_update,
+    policy_weights,
+    task_framings,
+    tasks_of,
+    weighted_mean_error,
+)
 
 
 def test_policy_update_two_demonstrations_by_hand():

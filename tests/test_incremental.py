@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from imitlang.evaluation.dataset import make_demonstrations
-from imitlang.learning.grouping import extend_differences, group, group_incrementally, policy_differences, regroup
-from imitlang.evaluation.oracle import OracleHearing
-from imitlang.learning.learner import learner_config
 from imitlang.evaluation.metrics import adjusted_rand_index
-from imitlang.world.scenario import Scenario, load_scenario
+from imitlang.evaluation.oracle import OracleHearing
+from imitlang.learning.grouping import extend_differences, group, group_incrementally, policy_differences, regroup
+from imitlang.learning.learner import learner_config
 from imitlang.numerics.seeds import SeedStreams
+from imitlang.world.scenario import Scenario, load_scenario
 
 CONFIG = learner_config("default").grouping
 

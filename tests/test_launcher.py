@@ -10,7 +10,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from deployment import ENV, pids_matching
 
 pytestmark = pytest.mark.integration  # each case starts imitlang run

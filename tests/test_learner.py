@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 
 from imitlang.evaluation.dataset import Scene, demonstration_plan, make_demonstrations, make_scenes
-from imitlang.learning.demonstration import Demonstration, context_vector
-from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region
-from imitlang.learning.framing import FRAMINGS
 from imitlang.evaluation.oracle import OracleHearing
+from imitlang.learning.demonstration import Demonstration, context_vector
+from imitlang.learning.framing import FRAMINGS
 from imitlang.learning.ilogmr import ILOGMR, LocalPrediction
 from imitlang.learning.learner import Learner, learner_config
 from imitlang.learning.policy import VELOCITY_WINDOW
-from imitlang.world.simulated_robot import SimulatedRobot
-from imitlang.world.scenario import load_scenario
 from imitlang.numerics.seeds import SeedStreams
+from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region
+from imitlang.world.scenario import load_scenario
+from imitlang.world.simulated_robot import SimulatedRobot
 
 PAPER = load_scenario("paper2010")
 TASKS = {t.name: t for t in PAPER.tasks}
@@ -324,7 +324,7 @@ def test_learner_finds_two_tasks_selects_and_reproduces(seed):
     result = learner.learn()
     assert result.n_tasks == 2 == len(learner.tasks)
     # The found grouping is the true one: one found task per true task.
-    found = {name: {int(l) for l, t in zip(result.labels, truth) if t == name} for name in ("a", "e")}
+    found = {name: {int(f) for f, t in zip(result.labels, truth) if t == name} for name in ("a", "e")}
     assert len(found["a"]) == len(found["e"]) == 1 and found["a"] != found["e"]
     task_of = {truth[int(t.members[0])]: t for t in learner.tasks}
     assert set(task_of) == {"a", "e"}

@@ -15,7 +15,6 @@ import time
 import warnings
 
 import pytest
-
 from deployment import ENV, ROOT, free_port
 
 pytestmark = pytest.mark.integration

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from imitlang.cli import main
+from imitlang.evaluation.scoring import shape_quality
 from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region
+from imitlang.world.ideal_shape import IdealShape
 from imitlang.world.random_scenario import problems, random_scenario
 from imitlang.world.scenario import Scenario, load_scenario
-from imitlang.world.ideal_shape import IdealShape
-from imitlang.evaluation.scoring import shape_quality
 
 
 @pytest.mark.parametrize("n_tasks", [1, 3, 5, 8, 10])

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from imitlang.cli import main
-from imitlang.learning.learner import learner_config
 from imitlang.io.demonstration_files import RecordingError, group_recorded, read_demonstrations
+from imitlang.learning.learner import learner_config
 
 LETTERS = (Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "letters").resolve()
 
@@ -167,7 +167,8 @@ def test_real_handwriting_is_grouped_by_letter(tmp_path, takes):
         pytest.skip(f"handwritten letters not found at {LETTERS}")
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("letters", Path(__file__).resolve().parents[1] / "tools" / "letters.py")
+    tools = Path(__file__).resolve().parents[1] / "tools"
+    spec = importlib.util.spec_from_file_location("letters", tools / "letters.py")
     letters = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(letters)
     rng = np.random.default_rng(123)  # not one of the choices the docs report

@@ -11,10 +11,10 @@ import pytest
 
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 
+from imitlang.io.recording import Recorder, palette, save_blueprint  # noqa: E402
 from imitlang.learning.demonstration import Demonstration  # noqa: E402
 from imitlang.learning.framing import FRAMINGS  # noqa: E402
 from imitlang.learning.grouping import GroupingState  # noqa: E402
-from imitlang.io.recording import Recorder, palette, save_blueprint  # noqa: E402
 
 RERUN = str(Path(sys.executable).parent / "rerun")
 

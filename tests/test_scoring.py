@@ -1,4 +1,5 @@
-"""Scoring a run against the truth (imitlang.evaluation.scoring) and the summary and tables (imitlang.evaluation.results)."""
+"""Scoring a run against the truth (imitlang.evaluation.scoring) and the summary and tables
+(imitlang.evaluation.results)."""
 
 import io
 import math
@@ -6,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
+from imitlang.evaluation.results import ORACLE_NOTE, is_perfect, print_episodes, print_results, summarize
+from imitlang.evaluation.scoring import majority_labels, score_episode, score_tasks, seed_record
 from imitlang.world.control import EPISODE_LAPS, StopRule
 from imitlang.world.hand_paths import shape_in_table
-from imitlang.evaluation.results import ORACLE_NOTE, is_perfect, print_episodes, print_results, summarize
-from imitlang.world.scenario import Scenario
 from imitlang.world.ideal_shape import IdealShape
-from imitlang.evaluation.scoring import majority_labels, score_episode, score_tasks, seed_record
+from imitlang.world.scenario import Scenario
 from imitlang.world.shapes import shape_scale
 
 SCENARIO = Scenario.model_validate({

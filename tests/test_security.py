@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from deployment import ENV, ROOT, Deployment, free_port, same_results
 
 SEED = 0
@@ -91,8 +90,8 @@ def _open(deployment: Deployment, role: str | None, auth: Path | None = None, ti
 
     from imitlang.services.bus import client_config
 
-    return zenoh.open(client_config(deployment.connect, timeout_ms, None if role is None else str(auth or deployment.auth),
-                                    role))
+    credentials = None if role is None else str(auth or deployment.auth)
+    return zenoh.open(client_config(deployment.connect, timeout_ms, credentials, role))
 
 
 @pytest.mark.integration
@@ -165,7 +164,15 @@ def _teaching_fakes(keys):
     """What a stranger would send the learner: demonstrations, sounds, a setup, learning, scenes, a stop."""
     import numpy as np
 
-    from imitlang.io.protocol import (Control, DemonstrationMessage, ExperimentSetup, LearnRequest, SceneMessage, SoundMessage, encode)
+    from imitlang.io.protocol import (
+        Control,
+        DemonstrationMessage,
+        ExperimentSetup,
+        LearnRequest,
+        SceneMessage,
+        SoundMessage,
+        encode,
+    )
 
     rng = np.random.default_rng(1)
     hand = np.cumsum(rng.normal(size=(50, 2)), axis=0)

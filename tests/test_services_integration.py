@@ -247,8 +247,8 @@ def test_an_incremental_run_matches_run_seed_incremental_and_records_each_arriva
     order, with the same result as the single-process incremental experiment; the recording has every arrival."""
     from imitlang.evaluation.experiment import run_seed
     from imitlang.evaluation.oracle import OracleHearing
-    from imitlang.learning.learner import learner_config
     from imitlang.io.recording import load
+    from imitlang.learning.learner import learner_config
     from imitlang.world.scenario import load_scenario
 
     done = subprocess.run(

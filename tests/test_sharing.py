@@ -163,7 +163,8 @@ def _paper2010_like_contexts(rng):
     vertices = np.eye(3)
     speech = [vertices[t] + rng.normal(0, 0.03, (4, 3)) for t in range(3)]
     speech += [rng.dirichlet(np.ones(3), 4) for _ in range(2)]
-    objects = np.concatenate([rng.normal(m, 0.2, (4, 2)) for m in ([0, 1.5], [0, 1.5], [0, 1.5], [-0.6, -0.9], [1, -0.9])])
+    centres = ([0, 1.5], [0, 1.5], [0, 1.5], [-0.6, -0.9], [1, -0.9])
+    objects = np.concatenate([rng.normal(m, 0.2, (4, 2)) for m in centres])
     hands = rng.normal([0, -1.4], 0.1, (20, 2))
     return np.concatenate([hands, objects, np.concatenate(speech)], axis=1), np.repeat(np.arange(5), 4), speech
 
@@ -216,7 +217,8 @@ def test_tasks_alike_in_a_channel_with_all_its_variance_within_tasks_share_it_ov
         x = rng.uniform([-0.25, -1.5], [0.25, -1.25], (20, 2))
         labels = np.repeat(np.arange(5), 4)
         for channel in together:
-            together[channel] += fit_shared_regions(x, labels, 5, {channel: slice(0, 2)}).shared[channel] == [[0, 1, 2, 3, 4]]
+            shared = fit_shared_regions(x, labels, 5, {channel: slice(0, 2)}).shared[channel]
+            together[channel] += shared == [[0, 1, 2, 3, 4]]
     assert together["hand"] >= 45, together
     assert together["hand"] > together["speech"], together
 

@@ -3,8 +3,16 @@
 import numpy as np
 import pytest
 
-from imitlang.speech import (SpeechEncoder, Sound, dtw_distance, make_silence, mfcc_trajectory, pairwise_dtw, softmax_similarity)
 from imitlang.numerics.clustering import kmedoids, spectral_clusters
+from imitlang.speech import (
+    Sound,
+    SpeechEncoder,
+    dtw_distance,
+    make_silence,
+    mfcc_trajectory,
+    pairwise_dtw,
+    softmax_similarity,
+)
 from imitlang.speech.mfcc import plp_cepstra, plp_trajectory, subtract_noise
 
 

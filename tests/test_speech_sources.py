@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from imitlang.speech.hearing import AudioHearing
 from imitlang.speech import SynthesizerSource, WavDirectorySource, make_source
+from imitlang.speech.hearing import AudioHearing
 
 SYNTH_WORDS = ["flower", "triangle", "point"]
 
@@ -287,8 +287,8 @@ def test_an_unreadable_recording_is_named_before_anything_starts(tmp_path, capsy
 def test_the_paper_variant_hears_as_printed(tmp_path):
     """k-medoids of MFCC trajectories under DTW, the medoids as prototypes, exp(-d / scale) similarities."""
     from imitlang.evaluation.options import make_hearing
-    from imitlang.world.scenario import load_scenario
     from imitlang.speech.prototypes import PrintedSpeechEncoder, encoder_from_settings
+    from imitlang.world.scenario import load_scenario
 
     _write_wavs(tmp_path, tuple(f"{w}_ann_{i}.wav" for w in "123456" for i in range(25)), sr=4000)
     scenario = load_scenario("paper2010").with_trigger_words(["1", "2", "3"])

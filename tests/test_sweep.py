@@ -8,8 +8,8 @@ import sys
 import time
 
 import pytest
-
 from deployment import stop_groups
+
 from imitlang.cli import main
 from imitlang.evaluation.sweep import Run, grid, rates, read_rows
 

@@ -13,7 +13,6 @@ import urllib.request
 import numpy as np
 import pytest
 import soundfile
-
 from teach_session import TeachSession
 
 pytestmark = pytest.mark.integration

@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from browser import CHROMIUM, BrowserError, Chromium
+from teach_session import TeachSession
+
 from imitlang.cli import main
 from imitlang.io.recording import load
-from teach_session import TeachSession
 
 pytestmark = [pytest.mark.integration,
               pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium)")]

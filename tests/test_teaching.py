@@ -11,14 +11,25 @@ import soundfile
 
 from imitlang.evaluation.dataset import make_demonstrations
 from imitlang.evaluation.oracle import OracleHearing
-from imitlang.world.random_scenario import random_scenario
 from imitlang.io.demonstration_files import read_demonstrations
-from imitlang.world.scenario import load_scenario
+from imitlang.io.teaching import (
+    TaughtDemonstration,
+    TeachingError,
+    TeachingSession,
+    check_word,
+    drawn_hand,
+    environment_of,
+    random_hand_start,
+    random_object,
+    read_wav,
+    table_of,
+)
 from imitlang.numerics.seeds import SeedStreams
+from imitlang.speech.prototypes import encoder_from_settings
 from imitlang.speech.sound import Sound
 from imitlang.speech.sources import WavDirectorySource
-from imitlang.speech.prototypes import encoder_from_settings
-from imitlang.io.teaching import (TaughtDemonstration, TeachingError, TeachingSession, check_word, drawn_hand, environment_of, random_hand_start, random_object, read_wav, table_of)
+from imitlang.world.random_scenario import random_scenario
+from imitlang.world.scenario import load_scenario
 
 
 def wav_bytes(wave, rate, channels=1) -> bytes:

@@ -78,12 +78,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from imitlang.speech import prototypes as _prototypes  # noqa: E402
 from imitlang.speech.dtw import pairwise_dtw  # noqa: E402
+
 try:  # the package is being restructured: make_source moved from speech.pipeline to speech.sources
     from imitlang.speech.sources import make_source  # noqa: E402
 except ImportError:
     from imitlang.speech.pipeline import make_source  # noqa: E402
-from imitlang.speech.prototypes import SpeechEncoder  # noqa: E402
 from imitlang.numerics.clustering import spectral_clusters
+from imitlang.speech.prototypes import SpeechEncoder  # noqa: E402
 
 K = 3
 N_ENVIRONMENT = 50

@@ -10,17 +10,24 @@ Run::
 
     python tools/grouping_lab.py '{"steps": 150}' grid,paper
 """
-import sys, json, itertools, time, collections, dataclasses
-import numpy as np
+import collections
+import dataclasses
+import json
+import sys
+import time
 from concurrent.futures import ProcessPoolExecutor
-from imitlang.evaluation.sweep import Run
-from imitlang.learning.learner import learner_config
-from imitlang.evaluation.oracle import OracleHearing
+
+import numpy as np
+
 from imitlang.evaluation.dataset import make_demonstrations
-from imitlang.numerics.seeds import SeedStreams
 from imitlang.evaluation.metrics import adjusted_rand_index
+from imitlang.evaluation.oracle import OracleHearing
+from imitlang.evaluation.sweep import Run
 from imitlang.learning.grouping import group
+from imitlang.learning.learner import learner_config
+from imitlang.numerics.seeds import SeedStreams
 from imitlang.world.scenario import load_scenario
+
 
 def scenario_of(spec):
     kind = spec[0]

@@ -28,13 +28,24 @@ import argparse
 import numpy as np
 
 from imitlang.evaluation.dataset import make_demonstrations
-from imitlang.learning.grouping import (floor_and_normalize, framing_preference, framing_update, few_tasks_update, group, initial_memberships, join_fragments, policy_differences, policy_update, tasks_of)
-from imitlang.evaluation.oracle import OracleHearing
-from imitlang.learning.learner import learner_config
 from imitlang.evaluation.metrics import adjusted_rand_index
 from imitlang.evaluation.options import parse_seeds
-from imitlang.world.scenario import load_scenario
+from imitlang.evaluation.oracle import OracleHearing
+from imitlang.learning.grouping import (
+    few_tasks_update,
+    floor_and_normalize,
+    framing_preference,
+    framing_update,
+    group,
+    initial_memberships,
+    join_fragments,
+    policy_differences,
+    policy_update,
+    tasks_of,
+)
+from imitlang.learning.learner import learner_config
 from imitlang.numerics.seeds import SeedStreams
+from imitlang.world.scenario import load_scenario
 
 
 def group_floor_after_mix(demos, config, rng):

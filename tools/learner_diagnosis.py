@@ -11,16 +11,23 @@ Run::
     python tools/learner_diagnosis.py 3,5,8 4,8 0.5,1,2 0 5 default out.json
     EVIDENCE_CHANNELS= python tools/learner_diagnosis.py 3,5,8 4,8 0.5,1,2 0 5 default out.json
 """
-import sys, json, itertools, time, collections
-import numpy as np
+import collections
+import itertools
+import json
+import sys
+import time
 from concurrent.futures import ProcessPoolExecutor
-from imitlang.evaluation.sweep import Run
-from imitlang.learning.learner import learner_config, Learner
-from imitlang.evaluation.options import make_hearing
+
+import numpy as np
+
 from imitlang.evaluation.dataset import make_demonstrations, make_scenes
-from imitlang.numerics.seeds import SeedStreams
 from imitlang.evaluation.metrics import adjusted_rand_index
+from imitlang.evaluation.options import make_hearing
 from imitlang.evaluation.scoring import majority_labels
+from imitlang.evaluation.sweep import Run
+from imitlang.learning.learner import Learner, learner_config
+from imitlang.numerics.seeds import SeedStreams
+
 
 def one(args):
     T, D, noise, seed, variant = args
@@ -35,7 +42,8 @@ def one(args):
     st = SeedStreams.from_seed(seed)
     demos, plan = make_demonstrations(sc, h, st)
     truth = [t.name for t in plan]
-    import dataclasses, os
+    import dataclasses
+    import os
     cfg = learner_config(variant)
     ev = os.environ.get("EVIDENCE_CHANNELS")
     if ev is not None:

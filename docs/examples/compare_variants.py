@@ -24,8 +24,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from imitlang.io.recording import load  # noqa: E402
 from imitlang.evaluation.report import format_summary, summary  # noqa: E402
+from imitlang.io.recording import load  # noqa: E402
 
 VARIANTS = ("default", "paper")
 

@@ -79,9 +79,10 @@ def _paper2010(per_task: int | None = None):
 
 
 def _demonstrations(scenario, seed: int = 0):
+    from imitlang.numerics.seeds import SeedStreams
+
     from .dataset import make_demonstrations
     from .oracle import OracleHearing
-    from imitlang.numerics.seeds import SeedStreams
 
     return make_demonstrations(scenario, OracleHearing(scenario.trigger_words), SeedStreams.from_seed(seed))
 
@@ -89,6 +90,7 @@ def _demonstrations(scenario, seed: int = 0):
 def bench_grouping(scaling: tuple[int, ...], repeat: int, progress) -> dict:
     from imitlang.learning.grouping import group
     from imitlang.learning.learner import learner_config
+
     from .metrics import adjusted_rand_index
 
     config = learner_config("default").grouping
@@ -216,8 +218,8 @@ def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path |
     """Encoding and DTW on recorded utterances (``speech_dir``, or FSDD when present), else synthesized ones."""
     from dtaidistance import dtw_ndim
 
-    from imitlang.speech.hearing import AudioHearing
     from imitlang.speech.dtw import dtw_distance
+    from imitlang.speech.hearing import AudioHearing
     from imitlang.speech.prototypes import SpeechEncoder
     from imitlang.speech.sources import WavDirectorySource, make_source
 
@@ -244,9 +246,10 @@ def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path |
 
 
 def bench_evaluate_seed() -> dict:
+    from imitlang.learning.learner import learner_config
+
     from .experiment import run_seed
     from .options import make_hearing
-    from imitlang.learning.learner import learner_config
 
     scenario = _paper2010()
     config = learner_config("default")

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from imitlang.learning.demonstration import Demonstration, context_vector
-from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region
-from imitlang.speech.hearing import Hearing
-from imitlang.world.scenario import Scenario, TaskSpec
 from imitlang.numerics.seeds import SeedStreams
+from imitlang.speech.hearing import Hearing
+from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region
+from imitlang.world.scenario import Scenario, TaskSpec
 
 __all__ = ["Scene", "demonstration_plan", "make_demonstrations", "make_scenes"]
 

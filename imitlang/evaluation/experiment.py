@@ -12,17 +12,18 @@ from __future__ import annotations
 
 from typing import Callable
 
+from imitlang.learning.grouping import GroupingState
+from imitlang.learning.learner import Learner, LearnerConfig
+from imitlang.numerics.seeds import SeedStreams, episode_rng
+from imitlang.speech.hearing import Hearing
 from imitlang.world.control import Episode, reproduce
+from imitlang.world.ideal_shape import IdealShape
+from imitlang.world.scenario import Scenario
+from imitlang.world.simulated_robot import SimulatedRobot
+
 from .baselines import grouper
 from .dataset import make_demonstrations, make_scenes
-from imitlang.learning.grouping import GroupingState
-from imitlang.speech.hearing import Hearing
-from imitlang.learning.learner import Learner, LearnerConfig
-from imitlang.world.simulated_robot import SimulatedRobot
-from imitlang.world.scenario import Scenario
-from imitlang.world.ideal_shape import IdealShape
 from .scoring import majority_labels, score_episode, seed_record
-from imitlang.numerics.seeds import SeedStreams, episode_rng
 
 __all__ = ["run_seed"]
 

@@ -111,7 +111,8 @@ def reproduction_quality(
     tracker = OutlineTracker(outline_points, scale, closed, reach).update(path)
     if measure == "progress":
         laps = tracker.laps
-        return ReproductionQuality(True, error, float(laps), bool(laps > 0), bool(error < tolerance and laps >= min_laps))
+        return ReproductionQuality(True, error, float(laps), bool(laps > 0),
+                                   bool(error < tolerance and laps >= min_laps))
     if measure != "stroke":
         raise ValueError(f"measure must be 'winding', 'progress' or 'stroke', not {measure!r}")
     covered = tracker.reach_along(stroke_start)

@@ -11,7 +11,6 @@ neither Zenoh nor Rerun.
 from __future__ import annotations
 
 import argparse
-
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +23,8 @@ from imitlang.world.vocabulary import TRIGGER_VOCABULARY, random_words
 
 from .oracle import OracleHearing
 
-__all__ = ["parse_seeds", "parse_floats", "non_negative_int", "positive_int", "non_negative_float", "add_experiment_options",
-           "experiment_setup", "make_hearing", "random_trigger_words", "split_list"]
+__all__ = ["parse_seeds", "parse_floats", "non_negative_int", "positive_int", "non_negative_float",
+           "add_experiment_options", "experiment_setup", "make_hearing", "random_trigger_words", "split_list"]
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -179,7 +178,8 @@ def make_hearing(
         missing = [w for w in scenario.trigger_words if w not in source.words()]
         if missing:
             raise ValueError(
-                f"trigger words {missing} have no recordings in {directory}; the words there are {sorted(source.words())}"
+                f"trigger words {missing} have no recordings in {directory}; "
+                f"the words there are {sorted(source.words())}"
             )
     else:
         source = make_source("synthesizer")

@@ -63,7 +63,8 @@ def format_summary(name: str, s: dict) -> str:
         lines.append(f"  {'episode':>7} {'task':>5} {'selected':>8} {'framing':>9} {'ticks':>5}  result")
         for e in s["episodes"]:
             result = "-" if e["success"] is None else ("success" if e["success"] else "failure")
-            lines.append(f"  {e['episode']:>7} {str(e['task'] or '-'):>5} {str(e['selected_task'] or e['found_task']):>8} "
+            selected = e['selected_task'] or e['found_task']
+            lines.append(f"  {e['episode']:>7} {str(e['task'] or '-'):>5} {str(selected):>8} "
                          f"{str(e['framing'] or '-'):>9} {str(e['ticks'] or '-'):>5}  {result}")
         if s["reproduction_success"] is not None:
             lines.append(f"  reproduced: {100 * s['reproduction_success']:.1f}% of {len(s['episodes'])} episodes")

@@ -89,7 +89,8 @@ def print_results(records: list[dict], speech_note: str, out: TextIO | None = No
           f"({', '.join(f'{t} {v:.0%}' for t, v in s['reproduction_rate_per_task'].items())})", file=out)
     if s["perfect_grouping_seeds"]:
         print(f"in the {s['perfect_grouping_seeds']} seeds grouped perfectly: speech relevance "
-              f"{s['speech_relevance_rate_in_perfect_seeds']:.1%}; selection {s['selection_rate_in_perfect_seeds']:.1%}",
+              f"{s['speech_relevance_rate_in_perfect_seeds']:.1%}; "
+              f"selection {s['selection_rate_in_perfect_seeds']:.1%}",
               file=out)
     print(f"speech: {speech_note}", file=out)
     return summary

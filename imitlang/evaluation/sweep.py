@@ -71,9 +71,10 @@ def grid(tasks, demos_per_task, noise, seeds, variants=("default",), speech="ora
 
 def run_one(run: Run) -> dict:
     """Run one grid point; returns its row (:data:`COLUMNS`)."""
+    from imitlang.learning.learner import learner_config
+
     from .experiment import run_seed
     from .options import make_hearing
-    from imitlang.learning.learner import learner_config
 
     started = time.perf_counter()
     scenario = run.scenario()

@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .dataset import demonstration_plan
 from imitlang.numerics.seeds import SeedStreams
+
+from .dataset import demonstration_plan
 
 __all__ = ["identify_words"]
 

@@ -324,7 +324,8 @@ class Recorder:
             return
         for name, wave in zip(names, waves):
             wave = np.asarray(wave, dtype=float)[::8]  # 1/8 of the samples is plenty to see them
-            self.rec.send_columns(f"{prefix}/{name}", indexes=[rr.TimeColumn("sound_sample", sequence=np.arange(len(wave)))],
+            self.rec.send_columns(f"{prefix}/{name}",
+                                  indexes=[rr.TimeColumn("sound_sample", sequence=np.arange(len(wave)))],
                                   columns=rr.Scalars.columns(scalars=wave))
 
     def close(self) -> None:

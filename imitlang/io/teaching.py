@@ -36,11 +36,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .protocol import MAX_SAMPLE_RATE, MAX_SOUND_SECONDS
-from .demonstration_files import resample_path
-from imitlang.world.scenario import Region, Scenario
-from imitlang.world.hand_paths import sample_region
 from imitlang.speech.sound import Sound
+from imitlang.world.hand_paths import sample_region
+from imitlang.world.scenario import Region, Scenario
+
+from .demonstration_files import resample_path
+from .protocol import MAX_SAMPLE_RATE, MAX_SOUND_SECONDS
 
 __all__ = ["TeachingError", "table_of", "random_object", "random_hand_start", "drawn_hand", "read_wav",
            "check_word", "environment_of", "TaughtDemonstration", "TeachingSession"]

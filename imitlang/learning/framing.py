@@ -40,7 +40,8 @@ class Framing:
     def __post_init__(self) -> None:
         unknown = [o for o in self.origins if o not in ORIGINS]
         if unknown or not self.origins:
-            raise ValueError(f"framing {self.name!r}: origins must be a non-empty subset of {ORIGINS}, got {self.origins}")
+            raise ValueError(f"framing {self.name!r}: origins must be a non-empty subset of {ORIGINS}, "
+                             f"got {self.origins}")
 
     def hand_positions(self, hand: np.ndarray, object_position: np.ndarray) -> np.ndarray:
         """Hand positions seen in this framing.

@@ -20,8 +20,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import logsumexp
 
-from .gmm import GMM, _cholesky, gaussian_log_density
 from imitlang.numerics.jit import njit
+
+from .gmm import GMM, _cholesky, gaussian_log_density
 
 __all__ = ["regress"]
 

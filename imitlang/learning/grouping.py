@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 from typing import Callable, Literal, Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .demonstration import Demonstration
 from .framing import FRAMINGS, Framing

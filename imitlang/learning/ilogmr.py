@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .demonstration import Demonstration
-from .framing import Framing, task_space
+from .framing import Framing
 from .gmm import fit_gmm
 from .gmr import regress
 

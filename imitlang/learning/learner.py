@@ -15,11 +15,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from imitlang.numerics.seeds import episode_rng
+
 from .demonstration import CONTEXT_CHANNELS, SPEECH_DIMS, Demonstration
 from .framing import FRAMINGS, Framing
 from .grouping import GroupingConfig, GroupingResult, GroupingState, group, group_incrementally, regroup
 from .ilogmr import ILOGMR
-from imitlang.numerics.seeds import episode_rng
 from .selection import TaskRegions, fit_task_regions, log_relevance, speech_concentration, speech_switch_fraction
 from .sharing import RegionPrior, fit_shared_regions, speech_background_regions
 

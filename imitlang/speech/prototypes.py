@@ -48,7 +48,6 @@ from imitlang.numerics.clustering import kmedoids, spectral_clusters
 from .dtw import dtw_barycenter, dtw_to_many, pairwise_dtw
 from .mfcc import band_powers, mfcc_trajectory, plp_trajectory
 
-
 SOFTMAX_FLOOR = 1e-6
 """Smallest softmax similarity (keeps every component > 0, e.g. for silence)."""
 

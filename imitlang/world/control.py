@@ -23,8 +23,8 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from .simulated_robot import SimulatedRobot
 from .shapes import LapCounter, OutlineTracker
+from .simulated_robot import SimulatedRobot
 
 __all__ = ["EPISODE_LAPS", "STROKE_START", "STROKE_END", "CHECK_EVERY", "StopRule", "Episode", "Policy", "reproduce"]
 

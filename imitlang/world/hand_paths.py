@@ -23,7 +23,8 @@ def sample_region(region: Region, rng: np.random.Generator) -> np.ndarray:
 
 
 def task_stroke(task: TaskSpec, center, n_points: int = 400) -> np.ndarray:
-    """The path the task traces round ``center``: its whole outline, or its open stroke (:func:`imitlang.world.shapes.stroke`)."""
+    """The path the task traces round ``center``: its whole outline, or its open stroke
+    (:func:`imitlang.world.shapes.stroke`)."""
     return stroke(task.shape, task.size, center, task.direction, task.extent if task.open else 1.0, n_points)
 
 
