@@ -1,11 +1,16 @@
 """The ``imitlang`` command.
 
 Experiment commands, in this process: ``evaluate`` (the paper's experiment
-over many seeds, a worker process per core), ``bench`` and ``scenario``.
+over many seeds, a worker process per core), ``sweep``, ``bench``,
+``speech-eval``, ``group``, ``inspect``, ``report`` and ``scenario``.
 Distributed commands, over a Zenoh router: ``run`` (a local router and the
-three roles as processes), ``router``, ``learner``, ``robot``,
-``demonstrator``, ``status`` and ``credentials``; their handlers import
-:mod:`imitlang.services` (and with it Zenoh) only when they run.
+three roles as processes), ``teach``, ``router``, ``learner``, ``robot``,
+``demonstrator``, ``teacher``, ``status`` and ``credentials``.
+
+Building the parser imports only the options; each command's handler
+imports what that command runs when it runs, so that a command loads no
+dependency it does not need (the experiment commands neither Zenoh nor
+Rerun) and ``imitlang --help`` answers at once.
 """
 
 from __future__ import annotations
@@ -19,10 +24,9 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from imitlang.evaluation.baselines import METHODS
 from imitlang.evaluation.options import (
+    GROUPING_METHODS,
     add_experiment_options,
-    experiment_setup,
     non_negative_float,
     non_negative_int,
     parse_floats,
@@ -36,8 +40,10 @@ __all__ = ["main", "build_parser"]
 
 
 def _evaluate_one(job: tuple) -> dict:
-    args, seed = job
     from imitlang.evaluation.experiment import run_seed
+    from imitlang.evaluation.setup import experiment_setup
+
+    args, seed = job
 
     scenario, config, hearing = experiment_setup(args, seed)
     record = run_seed(scenario, seed, config, hearing, method=args.method, incremental=args.incremental)
@@ -60,6 +66,7 @@ def _progress(done: int, total: int, started: float, note: str = "") -> None:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from imitlang.evaluation.results import ORACLE_NOTE, print_results
+    from imitlang.evaluation.setup import experiment_setup
 
     scenario, config, hearing = experiment_setup(args)  # fail early on a bad scenario or speech source
     jobs = args.jobs or min(len(args.seeds), os.cpu_count() or 1)
@@ -90,7 +97,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from imitlang.evaluation import sweep as sweeps
-    from imitlang.learning.learner import learner_config
+    from imitlang.learning.multitask_learner import learner_config
 
     for variant in args.variant:
         learner_config(variant)  # an unknown variant is refused before anything runs
@@ -116,6 +123,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_speech_eval(args: argparse.Namespace) -> int:
+    from imitlang.evaluation.setup import experiment_setup
     from imitlang.evaluation.word_identification import identify_words
 
     if args.speech != "audio":
@@ -146,7 +154,9 @@ def cmd_group(args: argparse.Namespace) -> int:
 
     from imitlang.evaluation.metrics import adjusted_rand_index
     from imitlang.io.demonstration_files import RecordingError, group_recorded, read_demonstrations
-    from imitlang.learning.learner import learner_config
+    from imitlang.learning.multitask_learner import learner_config
+
+
 
     try:
         demos = read_demonstrations(args.file)
@@ -269,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-19"), help="e.g. 0-19")
     ev.add_argument("--jobs", type=int, default=0, help="worker processes (default: one per core)")
     ev.add_argument("--json", default=None, help="write the results here")
-    ev.add_argument("--method", default="grouping", choices=METHODS,
+    ev.add_argument("--method", default="grouping", choices=GROUPING_METHODS,
                     help="the paper's grouping, or a baseline given the true number of tasks")
     ev.add_argument("--incremental", action="store_true",
                     help="the demonstrations arrive one at a time, in a random order, and the learner regroups "
@@ -284,7 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-19"))
     sw.add_argument("--speech", default="oracle", choices=["oracle", "audio"])
     sw.add_argument("--variant", type=split_list, default=["default"], help="variants side by side, e.g. default,paper")
-    sw.add_argument("--method", type=split_list, default=["grouping"], help=f"methods, of {', '.join(METHODS)}")
+    sw.add_argument("--method", type=split_list, default=["grouping"],
+                    help=f"methods, of {', '.join(GROUPING_METHODS)}")
     sw.add_argument("--scenes-per-task", type=positive_int, default=4, help="reproduction scenes of each task")
     sw.add_argument("--out", required=True, help="folder of runs.csv, summary.json and the plots")
     sw.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, help="local worker processes")

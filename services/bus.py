@@ -44,6 +44,7 @@ from imitlang.io.protocol import (
 )
 
 from .role_options import DEFAULT_GRACE
+from .security import client_auth, router_auth
 
 __all__ = ["client_config", "router_config", "Service", "Item", "Peers", "log", "RELIABLE", "ALL_REPLIES"]
 
@@ -71,8 +72,6 @@ def router_config(listen: str, auth_dir: str | None = None) -> zenoh.Config:
         config = zenoh.Config()
         config.insert_json5("mode", '"router"')
     else:
-        from .security import router_auth
-
         config = zenoh.Config.from_json5(json.dumps(router_auth(auth_dir)))
     config.insert_json5("listen/endpoints", json.dumps([listen]))
     return _common(config)
@@ -88,8 +87,6 @@ def client_config(connect: str, timeout_ms: int = 30000, auth_dir: str | None = 
     config.insert_json5("connect/timeout_ms", str(timeout_ms))
     config.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 1.5}")
     if auth_dir is not None:
-        from .security import client_auth
-
         for key, value in client_auth(auth_dir, role).items():
             config.insert_json5(key, json.dumps(value))
     return _common(config)

@@ -33,8 +33,8 @@ import numpy as np
 
 from imitlang.evaluation.dataset import make_demonstrations, make_scenes
 from imitlang.evaluation.metrics import adjusted_rand_index
-from imitlang.evaluation.options import experiment_setup
 from imitlang.evaluation.scoring import majority_labels, score_episode, seed_record
+from imitlang.evaluation.setup import experiment_setup
 from imitlang.io.protocol import (
     Ack,
     Control,

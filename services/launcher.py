@@ -38,7 +38,12 @@ from datetime import datetime
 from pathlib import Path
 
 from imitlang.evaluation.results import ORACLE_NOTE, print_episodes, print_results
-from imitlang.io.recording import save_blueprint
+from imitlang.evaluation.setup import experiment_setup
+from imitlang.io.recording import save_blueprint, send_blueprint
+from imitlang.learning.multitask_learner import learner_config
+from imitlang.world.scenario import builtin_scenarios, load_scenario
+
+from .security import write_credentials
 
 ROLES = ("learner", "robot", "demonstrator")
 #: Roles started again when they exit while the demonstrator runs.
@@ -138,8 +143,6 @@ def _stop(procs: dict[str, subprocess.Popen], pgid: int | None, grace: float) ->
 
 def resolve_paths(args) -> None:
     """Make the caller's relative paths absolute (the roles may run elsewhere)."""
-    from imitlang.world.scenario import builtin_scenarios
-
     args.out = str(Path(args.out).resolve())
     if str(args.scenario) not in builtin_scenarios():
         args.scenario = str(Path(args.scenario).resolve())
@@ -150,8 +153,6 @@ def resolve_paths(args) -> None:
 def check_setup(args) -> None:
     """Everything the demonstrator would meet in its setup, found now (raises ``ValueError``,
     ``ScenarioError`` or ``FileNotFoundError`` naming the option or file)."""
-    from imitlang.evaluation.options import experiment_setup
-
     if args.grace <= 0:
         raise ValueError(f"--grace must be positive, not {args.grace:g}")
     if args.timeout <= 0:
@@ -258,8 +259,6 @@ def start_bus(runner: Supervisor, auth: Path, run_id: str, lifetime: float, grac
               "--grace", str(grace)]
     url = live_viewer(viewer, runner.env)
     if url is not None:
-        from imitlang.io.recording import send_blueprint
-
         send_blueprint(url, run_id, framings)
         common += ["--viewer", url]
         print(f"[launcher] streaming live to the Rerun viewer at {url}", flush=True)
@@ -273,8 +272,6 @@ def serve(args) -> int:
     grace`` (and optionally ``speech_dir, trigger_words, prototype_speakers``,
     ``keep_parts``, ``quiet``).
     """
-    from .security import write_credentials
-
     os.environ["RERUN_ANALYTICS"] = "off"
     resolve_paths(args)
     check_setup(args)
@@ -337,8 +334,6 @@ def serve(args) -> int:
 
 def framings_for(args) -> tuple[str, ...]:
     """Names of the framings of the learner variant (the blueprint has a view per framing)."""
-    from imitlang.learning.learner import learner_config
-
     return tuple(f.name for f in learner_config(args.variant).grouping.framings)
 
 
@@ -351,10 +346,6 @@ def teach(args) -> int:
     data set (``DIR/<run-id>.session.zip``) and tells the others to stop;
     the recordings are then merged into ``DIR/<run-id>.rrd``.
     """
-    from imitlang.world.scenario import load_scenario
-
-    from .security import write_credentials
-
     os.environ["RERUN_ANALYTICS"] = "off"
     resolve_paths(args)
     load_scenario(args.scenario)

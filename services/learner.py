@@ -47,8 +47,10 @@ from imitlang.io.protocol import (
 )
 from imitlang.io.recording import Recorder
 from imitlang.learning.demonstration import Demonstration, context_vector
-from imitlang.learning.learner import Learner, learner_config
+from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.numerics.seeds import SeedStreams
+from imitlang.speech.prototypes import encoder_from_settings
+from imitlang.speech.sound import Sound
 
 from .bus import Item, Peers, Service, log
 from .store import TeachingStore
@@ -172,9 +174,6 @@ class LearnerService:
     def speech_encoder(self):
         """The speech prototypes, learned on first use from the environment sounds received."""
         if self.encoder is None:
-            from imitlang.speech.prototypes import encoder_from_settings
-            from imitlang.speech.sound import Sound
-
             if self.setup is None or self.setup.encoder is None:
                 raise ValueError("an utterance arrived, but the setup carries no speech-encoder settings")
             missing = [i for i in self.setup.sound_ids if i not in self.sounds]
@@ -196,7 +195,6 @@ class LearnerService:
         """The speech vector of a demonstration or scene message, shape (k,)."""
         if message.speech is not None:
             return np.array(message.speech, float)
-        from imitlang.speech.sound import Sound
 
         sound = Sound(np.asarray(message.utterance.samples, np.float32), message.utterance.sample_rate)
         return self.speech_encoder().encode(sound)

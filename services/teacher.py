@@ -38,6 +38,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from aiohttp import web
 
 from imitlang.io.protocol import (
     Ack,
@@ -68,9 +69,10 @@ from imitlang.io.teaching import (
     read_wav,
     table_of,
 )
-from imitlang.learning.learner import learner_config
+from imitlang.learning.multitask_learner import learner_config
 from imitlang.speech.mfcc import COMMON_RATE
 from imitlang.speech.sound import Sound, make_silence
+from imitlang.speech.sources import SynthesizerSource
 from imitlang.world.control import CHECK_EVERY
 from imitlang.world.scenario import load_scenario
 
@@ -129,8 +131,6 @@ class Teacher:
 
     def synthesizer(self):
         if self._synthesizer is None:
-            from imitlang.speech.sources import SynthesizerSource
-
             self._synthesizer = SynthesizerSource()
         return self._synthesizer
 
@@ -255,8 +255,6 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
 
     ``port_of()`` is the port the page is served on (for the ``Host`` check).
     """
-    from aiohttp import web
-
     worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bus")
     listeners: set[asyncio.Queue] = set()
     page = resources.files("imitlang.services").joinpath("web/teach.html").read_text()
@@ -396,8 +394,6 @@ def relay(teacher: Teacher, loop: asyncio.AbstractEventLoop, broadcast, finish: 
 
 
 async def _serve_page(args, teacher: Teacher) -> None:
-    from aiohttp import web
-
     finish = asyncio.Event()
     token = secrets.token_urlsafe(24)
     site_port = {"port": args.port}

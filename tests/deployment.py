@@ -49,7 +49,7 @@ def reference(scenario: Path, seed: int) -> dict:
     """The undisturbed single-process result of the same seed (oracle speech)."""
     from imitlang.evaluation.experiment import run_seed
     from imitlang.evaluation.oracle import OracleHearing
-    from imitlang.learning.learner import learner_config
+    from imitlang.learning.multitask_learner import learner_config
     from imitlang.world.scenario import load_scenario
 
     loaded = load_scenario(str(scenario))

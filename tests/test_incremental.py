@@ -9,7 +9,7 @@ from imitlang.evaluation.dataset import make_demonstrations
 from imitlang.evaluation.metrics import adjusted_rand_index
 from imitlang.evaluation.oracle import OracleHearing
 from imitlang.learning.grouping import extend_differences, group, group_incrementally, policy_differences, regroup
-from imitlang.learning.learner import learner_config
+from imitlang.learning.multitask_learner import learner_config
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.world.scenario import Scenario, load_scenario
 

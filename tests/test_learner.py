@@ -8,7 +8,7 @@ from imitlang.evaluation.oracle import OracleHearing
 from imitlang.learning.demonstration import Demonstration, context_vector
 from imitlang.learning.framing import FRAMINGS
 from imitlang.learning.ilogmr import ILOGMR, LocalPrediction
-from imitlang.learning.learner import Learner, learner_config
+from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.learning.policy import VELOCITY_WINDOW
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.world.hand_paths import demonstrate, object_for_task, sample_region

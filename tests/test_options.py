@@ -5,15 +5,10 @@ import json
 
 import pytest
 
-from imitlang.evaluation.options import (
-    add_experiment_options,
-    experiment_setup,
-    non_negative_int,
-    parse_seeds,
-    split_list,
-)
+from imitlang.evaluation.options import add_experiment_options, non_negative_int, parse_seeds, split_list
 from imitlang.evaluation.oracle import OracleHearing
-from imitlang.learning.learner import learner_config
+from imitlang.evaluation.setup import experiment_setup
+from imitlang.learning.multitask_learner import learner_config
 from imitlang.world.scenario import ScenarioError, load_scenario
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from imitlang.cli import main
 from imitlang.io.demonstration_files import RecordingError, group_recorded, read_demonstrations
-from imitlang.learning.learner import learner_config
+from imitlang.learning.multitask_learner import learner_config
 
 LETTERS = (Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "letters").resolve()
 

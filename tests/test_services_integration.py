@@ -106,7 +106,7 @@ def test_recording_holds_every_grouping_step_and_episode(run):
 def test_distributed_run_matches_run_seed(run, scenario_file):
     from imitlang.evaluation.experiment import run_seed
     from imitlang.evaluation.oracle import OracleHearing
-    from imitlang.learning.learner import learner_config
+    from imitlang.learning.multitask_learner import learner_config
     from imitlang.world.scenario import load_scenario
 
     out, run_id, code, _, output = run
@@ -126,8 +126,8 @@ def test_with_audio_the_learner_hears_for_itself_and_matches_run_seed(tmp_path, 
     """The learner learns the speech prototypes from the environment waveforms and encodes every
     utterance itself, with the same result as the single-process experiment."""
     from imitlang.evaluation.experiment import run_seed
-    from imitlang.evaluation.options import make_hearing
-    from imitlang.learning.learner import learner_config
+    from imitlang.evaluation.setup import make_hearing
+    from imitlang.learning.multitask_learner import learner_config
     from imitlang.world.scenario import load_scenario
 
     done = subprocess.run(
@@ -248,7 +248,7 @@ def test_an_incremental_run_matches_run_seed_incremental_and_records_each_arriva
     from imitlang.evaluation.experiment import run_seed
     from imitlang.evaluation.oracle import OracleHearing
     from imitlang.io.recording import load
-    from imitlang.learning.learner import learner_config
+    from imitlang.learning.multitask_learner import learner_config
     from imitlang.world.scenario import load_scenario
 
     done = subprocess.run(

@@ -286,7 +286,7 @@ def test_an_unreadable_recording_is_named_before_anything_starts(tmp_path, capsy
 
 def test_the_paper_variant_hears_as_printed(tmp_path):
     """k-medoids of MFCC trajectories under DTW, the medoids as prototypes, exp(-d / scale) similarities."""
-    from imitlang.evaluation.options import make_hearing
+    from imitlang.evaluation.setup import make_hearing
     from imitlang.speech.prototypes import PrintedSpeechEncoder, encoder_from_settings
     from imitlang.world.scenario import load_scenario
 
@@ -307,7 +307,7 @@ def test_the_paper_variant_hears_as_printed(tmp_path):
 
 
 def test_random_trigger_words_differ_by_seed_and_come_from_the_vocabulary():
-    from imitlang.evaluation.options import random_trigger_words
+    from imitlang.evaluation.setup import random_trigger_words
     from imitlang.world.scenario import load_scenario
     from imitlang.world.vocabulary import TRIGGER_VOCABULARY
 

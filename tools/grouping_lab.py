@@ -24,7 +24,7 @@ from imitlang.evaluation.metrics import adjusted_rand_index
 from imitlang.evaluation.oracle import OracleHearing
 from imitlang.evaluation.sweep import Run
 from imitlang.learning.grouping import group
-from imitlang.learning.learner import learner_config
+from imitlang.learning.multitask_learner import learner_config
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.world.scenario import load_scenario
 

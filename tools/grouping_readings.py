@@ -43,7 +43,7 @@ from imitlang.learning.grouping import (
     policy_update,
     tasks_of,
 )
-from imitlang.learning.learner import learner_config
+from imitlang.learning.multitask_learner import learner_config
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.world.scenario import load_scenario
 

@@ -22,10 +22,10 @@ import numpy as np
 
 from imitlang.evaluation.dataset import make_demonstrations, make_scenes
 from imitlang.evaluation.metrics import adjusted_rand_index
-from imitlang.evaluation.options import make_hearing
+from imitlang.evaluation.setup import make_hearing
 from imitlang.evaluation.scoring import majority_labels
 from imitlang.evaluation.sweep import Run
-from imitlang.learning.learner import Learner, learner_config
+from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.numerics.seeds import SeedStreams
 
 

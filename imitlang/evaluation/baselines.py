@@ -28,11 +28,15 @@ from typing import Sequence
 import numpy as np
 
 from imitlang.learning.demonstration import Demonstration
+from imitlang.learning.grouping import GroupingResult, policy_differences, task_framings
+from imitlang.numerics.clustering import kmedoids
+
+from .options import GROUPING_METHODS
 
 __all__ = ["METHODS", "baseline_grouping", "grouper"]
 
 #: The grouping methods ``imitlang evaluate --method`` knows.
-METHODS = ("grouping", "kmedoids", "spectral", "single")
+METHODS = GROUPING_METHODS
 
 
 def _distances(diff: np.ndarray) -> np.ndarray:
@@ -54,15 +58,11 @@ def baseline_grouping(
     result : GroupingResult
         One-hot memberships (one column per task), no history.
     """
-    from imitlang.learning.grouping import GroupingResult, policy_differences, task_framings
-
     diff = policy_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points)
     n = len(demonstrations)
     if method == "single":
         labels = np.zeros(n, dtype=int)
     elif method == "kmedoids":
-        from imitlang.numerics.clustering import kmedoids
-
         _, labels, _ = kmedoids(_distances(diff), min(n_tasks, n), rng=rng)
     elif method == "spectral":
         from sklearn.cluster import SpectralClustering
@@ -81,7 +81,7 @@ def baseline_grouping(
 
 
 def grouper(method: str, n_tasks: int):
-    """The learner's ``grouper`` for ``method`` (:meth:`imitlang.learning.learner.Learner.learn`).
+    """The learner's ``grouper`` for ``method`` (:meth:`imitlang.learning.multitask_learner.Learner.learn`).
 
     None for ``"grouping"``, the paper's own; otherwise a baseline given the
     true number of tasks ``n_tasks``.

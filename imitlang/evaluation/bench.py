@@ -46,9 +46,28 @@ import subprocess
 import sys
 import tempfile
 import time
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
+
+from imitlang.learning.gmm import fit_gmm
+from imitlang.learning.gmr import regress
+from imitlang.learning.grouping import group, regroup
+from imitlang.learning.multitask_learner import Learner, learner_config
+from imitlang.numerics.seeds import SeedStreams
+from imitlang.speech.dtw import dtw_distance
+from imitlang.speech.hearing import AudioHearing
+from imitlang.speech.prototypes import SpeechEncoder
+from imitlang.speech.sources import WavDirectorySource, make_source
+from imitlang.world.scenario import load_scenario
+
+from .dataset import make_demonstrations
+from .experiment import run_seed
+from .metrics import adjusted_rand_index
+from .oracle import OracleHearing
+from .setup import make_hearing
 
 __all__ = ["run_bench", "median_ms", "SCALING_DEMOS", "QUICK_SCALING_DEMOS"]
 
@@ -69,8 +88,6 @@ def median_ms(fn, repeat: int, warmup: int = 1) -> float:
 
 
 def _paper2010(per_task: int | None = None):
-    from imitlang.world.scenario import load_scenario
-
     scenario = load_scenario("paper2010")
     if per_task is None:
         return scenario
@@ -79,19 +96,13 @@ def _paper2010(per_task: int | None = None):
 
 
 def _demonstrations(scenario, seed: int = 0):
-    from imitlang.numerics.seeds import SeedStreams
 
-    from .dataset import make_demonstrations
-    from .oracle import OracleHearing
 
     return make_demonstrations(scenario, OracleHearing(scenario.trigger_words), SeedStreams.from_seed(seed))
 
 
 def bench_grouping(scaling: tuple[int, ...], repeat: int, progress) -> dict:
-    from imitlang.learning.grouping import group
-    from imitlang.learning.learner import learner_config
 
-    from .metrics import adjusted_rand_index
 
     config = learner_config("default").grouping
     demos, _ = _demonstrations(_paper2010())
@@ -115,9 +126,6 @@ def bench_grouping(scaling: tuple[int, ...], repeat: int, progress) -> dict:
 def bench_incremental(n_held: int = 100) -> dict:
     """One arrival after ``n_held`` demonstrations (paper2010's tasks): :func:`imitlang.learning.grouping.regroup`
     from the grouping of those held, against grouping all of them from scratch."""
-    from imitlang.learning.grouping import group, regroup
-    from imitlang.learning.learner import learner_config
-
     config = learner_config("default").grouping
     demos, _ = _demonstrations(_paper2010(n_held // 5 + 1))
     held = demos[:n_held + 1]
@@ -133,8 +141,6 @@ def bench_incremental(n_held: int = 100) -> dict:
 
 
 def _learned_paper2010():
-    from imitlang.learning.learner import Learner, learner_config
-
     demos, _ = _demonstrations(_paper2010())
     learner = Learner(learner_config("default"), np.random.default_rng(0), 0)
     for d in demos:
@@ -155,8 +161,6 @@ def bench_ilogmr(learner, rng: np.random.Generator, repeat: int) -> dict:
 def local_data_sets(learner, n_sets: int, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """``(samples, query, true_output)``: the N samples of a task nearest a state of one of its
     demonstrations, that demonstration left out; shapes (N, n_inputs + 3), (n_inputs,), (3,)."""
-    from scipy.spatial import cKDTree
-
     sets = []
     tasks = [t for t in learner.tasks if len(t.members) >= 2]
     while len(sets) < n_sets:
@@ -176,8 +180,6 @@ def local_data_sets(learner, n_sets: int, rng: np.random.Generator) -> list[tupl
 def bench_local_fit(learner, rng: np.random.Generator, n_sets: int) -> dict:
     from gmr import GMM as PeerGMM
 
-    from imitlang.learning.gmm import fit_gmm
-    from imitlang.learning.gmr import regress
 
     sets = local_data_sets(learner, n_sets, rng)
     n_inputs = len(sets[0][1])
@@ -218,10 +220,6 @@ def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path |
     """Encoding and DTW on recorded utterances (``speech_dir``, or FSDD when present), else synthesized ones."""
     from dtaidistance import dtw_ndim
 
-    from imitlang.speech.dtw import dtw_distance
-    from imitlang.speech.hearing import AudioHearing
-    from imitlang.speech.prototypes import SpeechEncoder
-    from imitlang.speech.sources import WavDirectorySource, make_source
 
     folder = Path(speech_dir) if speech_dir else (FSDD if FSDD.is_dir() else None)
     if folder is not None:
@@ -246,10 +244,7 @@ def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path |
 
 
 def bench_evaluate_seed() -> dict:
-    from imitlang.learning.learner import learner_config
 
-    from .experiment import run_seed
-    from .options import make_hearing
 
     scenario = _paper2010()
     config = learner_config("default")
@@ -277,8 +272,6 @@ def bench_run_seed0() -> dict:
 
 
 def _versions() -> dict:
-    from importlib.metadata import version
-
     return {name: version(name) for name in ("numpy", "scipy", "gmr", "dtaidistance", "librosa", "numba")}
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Callable
 
 from imitlang.learning.grouping import GroupingState
-from imitlang.learning.learner import Learner, LearnerConfig
+from imitlang.learning.multitask_learner import Learner, LearnerConfig
 from imitlang.numerics.seeds import SeedStreams, episode_rng
 from imitlang.speech.hearing import Hearing
 from imitlang.world.control import Episode, reproduce

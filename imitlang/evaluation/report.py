@@ -16,6 +16,8 @@ References
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 from pathlib import Path
 from typing import Sequence
 
@@ -196,9 +198,6 @@ def plot_local_data(runs: Sequence[tuple[str, RecordedRun]], path: Path, n_ticks
 
 def _draw_on_two_cores(jobs: list) -> None:
     """Run the drawing jobs, half of them in a forked child where fork exists (drawing is most of the time)."""
-    import multiprocessing
-    import os
-
     if "fork" not in multiprocessing.get_all_start_methods() or (os.cpu_count() or 1) < 2 or len(jobs) < 2:
         for plot, args in jobs:
             plot(*args)

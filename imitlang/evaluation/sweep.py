@@ -19,10 +19,17 @@ import itertools
 import json
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from imitlang.learning.multitask_learner import learner_config
+from imitlang.world.random_scenario import random_scenario
+
+from .experiment import run_seed
+from .setup import make_hearing
 
 __all__ = ["Run", "grid", "run_one", "sweep", "read_rows", "rates", "plot", "COLUMNS"]
 
@@ -54,8 +61,6 @@ class Run:
 
     def scenario(self):
         """The run's random task set (the same for every noise level, variant and method)."""
-        from imitlang.world.random_scenario import random_scenario
-
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.tasks, self.demos_per_task]))
         return random_scenario(self.tasks, rng, self.demos_per_task, self.noise,
                                name=f"random-{self.tasks}x{self.demos_per_task}-seed{self.seed}",
@@ -71,10 +76,7 @@ def grid(tasks, demos_per_task, noise, seeds, variants=("default",), speech="ora
 
 def run_one(run: Run) -> dict:
     """Run one grid point; returns its row (:data:`COLUMNS`)."""
-    from imitlang.learning.learner import learner_config
 
-    from .experiment import run_seed
-    from .options import make_hearing
 
     started = time.perf_counter()
     scenario = run.scenario()
@@ -157,7 +159,6 @@ def _results(todo: list[Run], jobs: int, scheduler: str | None):
     if jobs <= 1:
         yield from map(run_one, todo)
         return
-    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     with ProcessPoolExecutor(jobs) as pool:
         for future in as_completed([pool.submit(run_one, r) for r in todo]):

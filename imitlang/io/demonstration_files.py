@@ -27,11 +27,17 @@ merged first so that the pixel grid does not lengthen the path.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from imitlang.learning.demonstration import Demonstration
+from imitlang.learning.grouping import group, group_incrementally
+
+from .protocol import DemonstrationMessage, ProtocolError, decode
 
 __all__ = ["RecordedDemonstrations", "read_demonstrations", "normalise", "resample_path", "STEPS_PER_LENGTH"]
 
@@ -136,8 +142,6 @@ def _read_csv(path: Path) -> RecordedDemonstrations:
 
 
 def _read_jsonl(path: Path) -> RecordedDemonstrations:
-    from .protocol import DemonstrationMessage, ProtocolError, decode
-
     positions, objects, speech, labels = [], [], [], []
     for line_no, line in enumerate(Path(path).read_text().splitlines(), start=1):
         if not line.strip():
@@ -251,11 +255,6 @@ def group_recorded(demos: RecordedDemonstrations, config, rng: np.random.Generat
     config : GroupingConfig
         As used (framings reduced to the absolute one without objects).
     """
-    import dataclasses
-
-    from imitlang.learning.demonstration import Demonstration
-    from imitlang.learning.grouping import group, group_incrementally
-
     positions, objects, _ = normalise(demos)
     if objects is None:
         objects = np.zeros((len(positions), 2))

@@ -14,6 +14,7 @@ demonstrator made, and the distributed run reproduces the single-process one.
 
 from __future__ import annotations
 
+import json
 import re
 from typing import Annotated, Literal, TypeVar
 
@@ -432,8 +433,6 @@ SCHEMA_END = "<!-- schema:end -->"
 
 def schema_markdown() -> str:
     """The JSON Schemas as the generated block of ``docs/protocol.md``."""
-    import json
-
     body = json.dumps(json_schemas(), indent=1, sort_keys=True)
     return f"{SCHEMA_BEGIN}\n```json\n{body}\n```\n{SCHEMA_END}"
 

@@ -31,6 +31,7 @@ import numpy as np
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 import rerun as rr  # noqa: E402
 import rerun.blueprint as rrb  # noqa: E402
+from rerun.chunk import RrdReader  # noqa: E402
 
 __all__ = ["APP_ID", "Recorder", "blueprint", "episode_timeline", "palette", "save_blueprint", "send_blueprint", "load",
            "RecordedRun",
@@ -447,8 +448,6 @@ def load(path: str | Path) -> RecordedRun:
     ValueError
         The file is missing or is not a Rerun recording (one line naming it).
     """
-    from rerun.chunk import RrdReader
-
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")

@@ -35,8 +35,11 @@ import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
+import soundfile
 
+from imitlang.speech.prototypes import SpeechEncoder, encoder_settings
 from imitlang.speech.sound import Sound
+from imitlang.speech.sources import SynthesizerSource, WavDirectorySource
 from imitlang.world.hand_paths import sample_region
 from imitlang.world.scenario import Region, Scenario
 
@@ -153,8 +156,6 @@ def read_wav(data: bytes, what: str = "the recording") -> Sound:
         Not a readable sound file, empty, or longer than the protocol's
         limit (:data:`imitlang.io.protocol.MAX_SOUND_SECONDS`).
     """
-    import soundfile
-
     try:
         wave, rate = soundfile.read(io.BytesIO(data), dtype="float32", always_2d=True)
     except (RuntimeError, soundfile.LibsndfileError, TypeError, ValueError) as exc:
@@ -194,9 +195,6 @@ def environment_of(scenario: Scenario, own: list[Sound] | None, rng: np.random.G
         recorded-speech settings for the person's own voice, the
         synthesizer's otherwise.
     """
-    from imitlang.speech.prototypes import SpeechEncoder, encoder_settings
-    from imitlang.speech.sources import SynthesizerSource, WavDirectorySource
-
     k = scenario.speech.prototypes
     if own:
         if len(own) < k:
@@ -287,8 +285,6 @@ class TeachingSession:
 
 
 def _wav_bytes(sound: Sound) -> bytes:
-    import soundfile
-
     buffer = io.BytesIO()
     soundfile.write(buffer, sound.wave, sound.sample_rate, format="WAV", subtype="PCM_16")
     return buffer.getvalue()

@@ -10,14 +10,5 @@ them; nothing here knows the simulated world, the bus or the recordings.
 * :mod:`~imitlang.learning.selection`, :mod:`~imitlang.learning.sharing`: task regions and relevance (II-D);
 * :mod:`~imitlang.learning.gmm`, :mod:`~imitlang.learning.gmr`, :mod:`~imitlang.learning.ilogmr`:
   EM, Gaussian Mixture Regression and its local online form (II-E);
-* :mod:`~imitlang.learning.learner`: :class:`Learner`, which holds them together, and its variants.
+* :mod:`~imitlang.learning.multitask_learner`: :class:`Learner`, which holds them together, and its variants.
 """
-
-from .demonstration import Demonstration
-from .framing import FRAMINGS, Framing
-from .grouping import GroupingConfig, GroupingResult, GroupingState, group, group_incrementally, regroup
-from .ilogmr import ILOGMR
-from .learner import VARIANTS, Learner, LearnerConfig, learner_config
-
-__all__ = ["Demonstration", "FRAMINGS", "Framing", "GroupingConfig", "GroupingResult", "GroupingState", "group",
-           "group_incrementally", "regroup", "ILOGMR", "VARIANTS", "Learner", "LearnerConfig", "learner_config"]

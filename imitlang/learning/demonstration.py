@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .framing import Framing, task_space
 from .policy import hand_velocity, policy_outputs
@@ -110,7 +111,5 @@ class Demonstration:
         weight: every regrouping after an arrival asks the demonstrations held for their nearest samples again."""
         key = (framing.name, float(velocity_weight))
         if key not in self._trees:
-            from scipy.spatial import cKDTree
-
             self._trees[key] = cKDTree(self.task_space(framing, velocity_weight))
         return self._trees[key]

@@ -28,6 +28,7 @@ import os
 import struct
 import threading
 
+import espeakng_loader
 import numpy as np
 
 AUDIO_OUTPUT_SYNCHRONOUS = 2
@@ -58,10 +59,6 @@ def _engine():
     """Load and initialise espeak-ng once; return (lib, sample_rate). Call under _lock."""
     if "lib" in _state:
         return _state["lib"], _state["sample_rate"]
-    try:
-        import espeakng_loader
-    except ImportError as exc:  # pragma: no cover - declared dependency
-        raise RuntimeError("the speech synthesizer needs the 'espeakng-loader' package") from exc
     lib = ctypes.CDLL(espeakng_loader.get_library_path())
     lib.espeak_Initialize.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
     lib.espeak_Initialize.restype = ctypes.c_int

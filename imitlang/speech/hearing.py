@@ -21,6 +21,8 @@ from typing import Protocol
 
 import numpy as np
 
+from .prototypes import PrintedSpeechEncoder, SpeechEncoder, encoder_settings
+
 __all__ = ["Hearing", "AudioHearing"]
 
 
@@ -119,8 +121,6 @@ class AudioHearing:
         -------
         speech : array, shape (n_demos, k)
         """
-        from .prototypes import PrintedSpeechEncoder, SpeechEncoder
-
         words = list(words)
         for w in words:
             if w is not None and w not in self.trigger_words:
@@ -160,8 +160,6 @@ class AudioHearing:
     def encoder_settings(self) -> dict:
         """What an encoder needs to learn the same prototypes from the same environment sounds
         (:func:`~imitlang.speech.prototypes.encoder_from_settings` makes it)."""
-        from .prototypes import encoder_settings
-
         return encoder_settings(self._fitted_encoder())
 
     def description(self) -> dict:

@@ -39,7 +39,7 @@ References
    Recognition 44(3).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -414,8 +414,6 @@ _ENCODERS = {"SpeechEncoder": SpeechEncoder, "PrintedSpeechEncoder": PrintedSpee
 
 def encoder_settings(encoder) -> dict:
     """What makes the same encoder, unfitted: its class's name and its parameters (JSON-able)."""
-    from dataclasses import fields
-
     return {"encoder": type(encoder).__name__, **{f.name: getattr(encoder, f.name) for f in fields(encoder)}}
 
 

@@ -64,8 +64,9 @@ def room_noise(n_samples, level_dbfs, rng):
     -------
     noise : array, shape (n_samples,), float32
     """
+    from scipy.signal import lfilter  # scipy.signal takes a second to import: only when used
+
     white = rng.standard_normal(n_samples + 64)
-    from scipy.signal import lfilter
 
     # one-pole low-pass mixed with white: more energy at low frequencies
     a = 0.95

@@ -31,6 +31,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import soundfile
 
 from . import espeak
 from .espeak import synthesize
@@ -234,8 +235,6 @@ def _check_readable(entries):
     ValueError
         Naming the first file that cannot be read and why.
     """
-    import soundfile
-
     for f, _, _ in entries:
         try:
             info = soundfile.info(str(f))
@@ -398,8 +397,6 @@ class WavDirectorySource(SpeechSource):
         return self._load(i)
 
     def _load(self, i):
-        import soundfile
-
         f, word, speaker = self._entries[i]
         wave, sr = soundfile.read(str(f), dtype="float32", always_2d=True)
         self._sample_rate = sr
@@ -422,8 +419,6 @@ class WavDirectorySource(SpeechSource):
 
     def _silence(self, rng):
         if self._sample_rate is None:
-            import soundfile
-
             self._sample_rate = soundfile.info(str(self._entries[0][0])).samplerate
         return make_silence(rng, self._sample_rate)
 
@@ -526,6 +521,8 @@ class SynthesizerSource(SpeechSource):
             22,050 Hz, ``speaker`` = the espeak-ng voice, ``settings`` = the
             drawn voice, rate, pitch, gain, noise, pauses and reverb.
         """
+        from scipy.signal import fftconvolve  # scipy.signal takes a second to import: only when used
+
         self._check_word(word)
         voice = self.voices[int(rng.integers(len(self.voices)))]
         settings = {
@@ -548,7 +545,6 @@ class SynthesizerSource(SpeechSource):
             ir = rng.standard_normal(n_ir) * np.exp(-t / 0.04)
             ir *= settings["reverb"] / np.sqrt(np.sum(ir ** 2))
             ir[0] += 1.0
-            from scipy.signal import fftconvolve
 
             dry = fftconvolve(dry, ir)[: dry.size + n_ir // 2]
         pre = int(settings["pause_before_s"] * sr)

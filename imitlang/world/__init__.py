@@ -9,12 +9,3 @@
   closed loop of a reproduction;
 * :mod:`~imitlang.world.ideal_shape`: the shape a scene's task should trace, and when its episode ends.
 """
-
-from .control import Episode, StopRule, reproduce
-from .ideal_shape import IdealShape
-from .random_scenario import random_scenario
-from .scenario import Scenario, ScenarioError, TaskSpec, builtin_scenarios, load_scenario
-from .simulated_robot import SimulatedRobot
-
-__all__ = ["Episode", "StopRule", "reproduce", "IdealShape", "random_scenario", "Scenario", "ScenarioError",
-           "TaskSpec", "builtin_scenarios", "load_scenario", "SimulatedRobot"]
