@@ -33,6 +33,8 @@ def _modules() -> dict[str, Path]:
     found = {}
     for path in sorted((ROOT / "imitlang").rglob("*.py")):
         parts = path.relative_to(ROOT).with_suffix("").parts
+        if parts[1] == "services":  # a link to services/ in a checkout that runs from its folder
+            continue
         found[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
     for path in sorted((ROOT / "services").glob("*.py")):
         found["imitlang.services" + ("" if path.stem == "__init__" else f".{path.stem}")] = path
