@@ -1,4 +1,4 @@
-"""The Rerun recorder, read back with rerun.chunk.RrdReader (no viewer)."""
+"""The Rerun recorder, read back with rerun.chunk.RrdReader and with imitlang.io.recording.load (no viewer)."""
 
 import collections
 import os
@@ -11,7 +11,9 @@ import pytest
 
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 
-from imitlang.io.recording import Recorder, palette, save_blueprint  # noqa: E402
+import rerun as rr  # noqa: E402
+
+from imitlang.io.recording import Recorder, load, palette, save_blueprint  # noqa: E402
 from imitlang.learning.demonstration import Demonstration  # noqa: E402
 from imitlang.learning.framing import FRAMINGS  # noqa: E402
 from imitlang.learning.grouping import GroupingState  # noqa: E402
@@ -27,9 +29,9 @@ def read(path):
     for chunk in RrdReader(str(path)).stream():
         rows[chunk.entity_path] += chunk.num_rows
         batch = chunk.to_record_batch()
-        for i, field in enumerate(batch.schema):
-            if field.metadata and field.metadata.get(b"rerun:kind") == b"index" and str(field.type) == "int64":
-                times[(chunk.entity_path, field.name)].update(batch.column(i).to_pylist())
+        for timeline in chunk.timeline_names:
+            if str(batch.schema.field(timeline).type) == "int64":
+                times[(chunk.entity_path, timeline)].update(batch.column(timeline).to_pylist())
     return rows, times
 
 
@@ -117,18 +119,100 @@ def test_group_colours_change_with_the_grouping_step(tmp_path):
         if chunk.entity_path != "/grouping/framing_absolute/demos":
             continue
         batch = chunk.to_record_batch()
-        colours = [n for n in batch.schema.names if n.endswith(":colors")]
-        if "grouping_step" in batch.schema.names:
-            temporal += batch.column(batch.schema.names.index(colours[0])).to_pylist()
-        elif colours:
+        colours = rr.LineStrips2D.descriptor_colors().component
+        if colours not in batch.schema.names:
+            continue
+        if "grouping_step" in chunk.timeline_names:
+            temporal += batch.column(colours).to_pylist()
+        else:
             static_colours = True
     assert not static_colours
     assert len(temporal) == 2 and temporal[0] != temporal[1]
 
 
+def test_load_gives_back_what_the_processes_recorded(tmp_path):
+    """A learner's and a robot's and a demonstrator's parts, as they log them, read back as arrays."""
+    demos = _demos()
+    rng = np.random.default_rng(3)
+    learner, robot, demonstrator = (Recorder("run-z", tmp_path / f"{role}.rrd")
+                                    for role in ("learner", "robot", "demonstrator"))
+    learner.demonstrations(demos, FRAMINGS[:2])
+    logged = [GroupingState(step, rng.dirichlet(np.ones(4), size=4), rng.uniform(size=4), rng.uniform(size=4),
+                            np.ones((4, 2))) for step in range(6)]
+    for state in logged:
+        learner.grouping_state(state)
+    learner.grouping_result("**2 tasks**", 5, labels=[0, 1, 1, 0], framings=["object", "absolute"])
+    speech = rng.uniform(size=(4, 3))
+    demonstrator.raw_demonstrations([d.id for d in demos], [d.hand for d in demos],
+                                    np.array([d.object_position for d in demos]), speech, "oracle")
+    paths, neighbours, step = [], {}, 0
+    for episode, ticks in enumerate((7, 5)):
+        path = np.cumsum(rng.normal(size=(ticks + 1, 2)) * 0.01, axis=0)
+        paths.append(path)
+        outline = rng.normal(size=(8, 2))
+        demonstrator.ideal_shape(episode, step, outline)
+        learner.selection(episode, step, "task", task=1 - episode, framing=["absolute", "object"][episode])
+        for tick in range(ticks):
+            neighbours[episode, tick] = rng.normal(size=(30, 2))
+            learner.prediction(episode, tick, step + tick, path[tick], np.array([1.0, 0.0]), 0.01,
+                               neighbours[episode, tick])
+            robot.robot_tick(episode, tick, step + tick, path[: tick + 2], [0.5, -0.5 * episode])
+        robot.episode_end(episode, ticks, step + ticks, path)
+        demonstrator.result(episode, ticks, step + ticks, "done", {"success": episode == 0, "laps": 2.0 - episode,
+                                                                  "reproduction_error": None, "shape": "a"})
+        step += ticks + 1
+    for part in (learner, robot, demonstrator):
+        part.close()
+    out = tmp_path / "run.rrd"
+    subprocess.run([RERUN, "rrd", "merge", *(str(tmp_path / f"{role}.rrd") for role in ("learner", "robot",
+                    "demonstrator")), "-o", str(out)], check=True, capture_output=True, timeout=60,
+                   env={**os.environ, "RERUN_ANALYTICS": "off"})
+
+    run = load(out)
+    assert np.allclose(run.memberships, [s.memberships for s in logged], atol=1e-7)  # float32 in the recording
+    assert np.allclose(run.tension, [s.tension for s in logged]) and np.allclose(run.mass, [s.mass for s in logged])
+    assert run.labels.tolist() == [0, 1, 1, 0] and run.framings == ["object", "absolute"]
+    assert run.demonstration_ids == [d.id for d in demos]
+    assert all(np.allclose(a, d.hand) for a, d in zip(run.demonstrations, demos))
+    assert np.allclose(run.objects, [d.object_position for d in demos])
+    assert np.allclose(run.speech, speech, atol=1e-7) and sorted(run.framed) == ["absolute", "object"]
+    assert [e.episode for e in run.episodes] == [0, 1]
+    for e, path, ticks in zip(run.episodes, paths, (7, 5)):
+        assert np.allclose(e.path, path) and e.selected_task == 1 - e.episode
+        assert e.framing == ["absolute", "object"][e.episode]
+        assert np.allclose(e.object_position, [0.5, -0.5 * e.episode]) and e.ideal_shape.shape == (9, 2)
+        assert sorted(e.neighbours) == list(range(ticks))
+        assert all(np.allclose(e.neighbours[t], neighbours[e.episode, t]) for t in range(ticks))
+    assert run.episodes[0].score["success"] is True and run.episodes[1].score["laps"] == 1.0
+    assert np.isnan(run.episodes[0].score["reproduction_error"]) and run.episodes[1].score["shape"] == "a"
+    assert run.arrivals == {}
+
+
+def test_load_keeps_a_teaching_sessions_last_grouping_and_every_arrival(tmp_path):
+    """Regroupings one after the other on grouping_step (a teaching session) and by arrival (incremental)."""
+    path = tmp_path / "learner.rrd"
+    rec = Recorder("run-t", path)
+    rng = np.random.default_rng(4)
+    step = 0
+    for arrival in (2, 3):
+        rec.demonstrations(_demos(arrival), FRAMINGS[:2])
+        for k in range(4):
+            m = rng.dirichlet(np.ones(arrival), size=arrival)
+            state = GroupingState(k, m, np.zeros(arrival), m.sum(axis=0), np.ones((arrival, 2)))
+            rec.grouping_state(GroupingState(step, m, state.tension, state.mass, state.framing_preference))
+            rec.arrival_state(arrival, state)
+            step += 1
+    last = m
+    rec.close()
+    run = load(path)
+    assert run.memberships.shape == (4, 3, 3) and np.allclose(run.memberships[-1], last, atol=1e-7)
+    assert sorted(run.arrivals) == [2, 3] and run.arrivals[2].shape == (4, 2, 2) and run.arrivals[3].shape == (4, 3, 3)
+    assert np.allclose(run.arrivals[3][-1], last, atol=1e-7)
+    assert run.episodes == [] and run.labels is None
+
+
 def test_load_refuses_what_is_not_a_recording_in_one_line(tmp_path):
     from imitlang.cli import main
-    from imitlang.io.recording import load
 
     bad = tmp_path / "notes.rrd"
     bad.write_text("not a recording")

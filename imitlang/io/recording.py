@@ -31,7 +31,7 @@ import numpy as np
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 import rerun as rr  # noqa: E402
 import rerun.blueprint as rrb  # noqa: E402
-from rerun.chunk import RrdReader  # noqa: E402
+from rerun.chunk import ChunkStore, RrdReader  # noqa: E402
 
 __all__ = ["APP_ID", "Recorder", "blueprint", "episode_timeline", "palette", "save_blueprint", "send_blueprint", "load",
            "RecordedRun",
@@ -423,25 +423,107 @@ class RecordedRun:
         return np.mean((m > high) | (m < low), axis=(1, 2))
 
 
-def _columns(batch) -> tuple[dict, dict]:
-    """(index columns, data columns) of a chunk's record batch, by name."""
-    index, data = {}, {}
-    for i, f in enumerate(batch.schema):
-        kind = (f.metadata or {}).get(b"rerun:kind")
-        (index if kind == b"index" else data if kind == b"data" else {})[f.name] = batch.column(i)
-    return index, data
+#: The Rerun components :func:`load` reads, named by Rerun's own archetype descriptors; a
+#: dataframe column is ``<entity path>:<component>`` (:meth:`rerun.catalog.Schema.column_for`).
+_TENSOR = rr.Tensor.descriptor_data().component
+_SCALARS = rr.Scalars.descriptor_scalars().component
+_STRIPS = rr.LineStrips2D.descriptor_strips().component
+_STRIP_LABELS = rr.LineStrips2D.descriptor_labels().component
+_POSITIONS = rr.Points2D.descriptor_positions().component
+
+
+class _Query:
+    """One dataframe query of a recording: a row per value of a timeline, a column per entity and component.
+
+    Parameters
+    ----------
+    store : rerun.chunk.ChunkStore
+    index : str or None
+        The timeline; None for the static data (one row). A timeline the
+        recording lacks gives no rows.
+    contents : list of str
+        Entity path filters (``/grouping/**``: the entity and all below it).
+    """
+
+    def __init__(self, store: ChunkStore, index: str | None, contents: list[str]) -> None:
+        self.schema = store.schema()
+        self.table = None
+        if index is None or index in {c.name for c in self.schema.index_columns()}:
+            try:
+                self.table = store.reader(index=index, contents=contents).to_arrow_table()
+            except ModuleNotFoundError as exc:  # Rerun's dataframe queries run on DataFusion
+                raise ValueError(f"reading a recording needs the {exc.name!r} package "
+                                 "(pip install 'rerun-sdk[catalog]')") from None
+        self.rows = 0 if self.table is None else self.table.num_rows
+
+    def _column(self, name: str | None):
+        return None if name is None or self.table is None or name not in self.table.column_names \
+            else self.table.column(name)
+
+    def _component(self, entity: str, component: str):
+        found = self.schema.column_for(entity, component)
+        return self._column(None if found is None else found.name)
+
+    def values(self, entity: str, component: str) -> list:
+        """The component of ``entity`` on each row, as Python values (None where it was not logged)."""
+        column = self._component(entity, component)
+        return [None] * self.rows if column is None else column.to_pylist()
+
+    def timeline(self, name: str) -> list:
+        """The value of timeline ``name`` on each row (None where the row has none)."""
+        column = self._column(name)
+        return [None] * self.rows if column is None else column.to_pylist()
+
+    def points(self, entity: str) -> list:
+        """The ``Points2D`` positions of ``entity`` on each row: array, shape (n, 2), or None where none were logged.
+
+        Through numpy rather than Python lists: the local samples of every tick
+        are most of a recording.
+        """
+        column = self._component(entity, _POSITIONS)
+        if column is None:
+            return [None] * self.rows
+        rows = column.combine_chunks()
+        xy = rows.values.flatten().to_numpy(zero_copy_only=False).astype(float).reshape(-1, 2)
+        bounds = rows.offsets.to_numpy()
+        valid = rows.is_valid().to_numpy(zero_copy_only=False)
+        return [xy[a:b] if ok else None for a, b, ok in zip(bounds[:-1], bounds[1:], valid)]
+
+
+def _tensor(batch) -> np.ndarray:
+    """The array of a batch of one ``TensorData`` (its shape and its buffer)."""
+    return np.asarray(batch[0]["buffer"], dtype=float).reshape(batch[0]["shape"])
 
 
 def _first(values):
     return values[0] if isinstance(values, list) and len(values) == 1 else values
 
 
+def _only(rows: list):
+    """The value on the one row of a static query (None if there is none)."""
+    return rows[0] if rows else None
+
+
+def _open(path: Path) -> ChunkStore:
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    try:
+        return RrdReader(str(path)).stream().collect()
+    except Exception as exc:  # noqa: BLE001 - whatever the reader says, in one line
+        raise ValueError(f"{path} is not a Rerun recording ({str(exc).splitlines()[0][:200]})") from None
+
+
 def load(path: str | Path) -> RecordedRun:
     """Read a recording (``.rrd``) back as data: the grouping, the demonstrations, the episodes.
 
     Works on a recording of ``imitlang run`` (merged from the processes), of
-    one role, or of ``imitlang group --record``; it needs nothing but the
-    file (Rerun's own reader, :class:`rerun.chunk.RrdReader`).
+    one role, of ``imitlang teach``, or of ``imitlang group --record``; it
+    needs nothing but the file. It reads through Rerun's dataframe queries
+    (:meth:`rerun.chunk.ChunkStore.reader`: one row per value of a timeline,
+    the last value logged at it), by the entities of ``docs/recordings.md``
+    and the components of Rerun's archetypes: the static data, then the
+    grouping by ``grouping_step``, what is logged once an episode by
+    ``episode``, and the local samples by ``reproduction_tick``.
 
     Raises
     ------
@@ -449,83 +531,79 @@ def load(path: str | Path) -> RecordedRun:
         The file is missing or is not a Rerun recording (one line naming it).
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
-    try:
-        chunks = list(RrdReader(str(path)).stream())
-    except Exception as exc:  # noqa: BLE001 - whatever the reader says, in one line
-        raise ValueError(f"{path} is not a Rerun recording ({str(exc).splitlines()[0][:200]})") from None
-    steps: dict[int, np.ndarray] = {}
-    tension: dict[int, list] = {}
-    mass: dict[int, list] = {}
-    labels = framings = objects = speech = None
-    ids: list = []
-    demos: list = []
-    framed: dict = {}
+    store = _open(path)
+    entities = store.schema().entity_paths()
+
+    static = _Query(store, None, ["/demonstrations/**", "/speech/demonstration_vectors", "/grouping/**"])
+    demos, ids = [], []
+    if strips := _only(static.values("/demonstrations/paths", _STRIPS)):
+        demos = [np.asarray(s, dtype=float) for s in strips]
+        ids = list(_only(static.values("/demonstrations/paths", _STRIP_LABELS)) or [])
+    objects = _only(static.points("/demonstrations/objects"))
+    speech = _only(static.values("/speech/demonstration_vectors", _TENSOR))
+    speech = _tensor(speech) if speech else None
+    framed = {}
+    for entity in entities:
+        if entity.startswith("/grouping/framing_") and entity.endswith("/demos"):
+            if strips := _only(static.values(entity, _STRIPS)):
+                framed[entity.split("/")[2][len("framing_"):]] = [np.asarray(s, dtype=float) for s in strips]
+                ids = ids or list(_only(static.values(entity, _STRIP_LABELS)) or [])
+
+    grouping = _Query(store, "grouping_step", ["/grouping/memberships", "/grouping/tension", "/grouping/mass",
+                                               "/grouping/tasks", "/grouping/arrivals/**"])
+    step = grouping.timeline("grouping_step")
+    steps = {s: _tensor(m) for s, m in zip(step, grouping.values("/grouping/memberships", _TENSOR)) if m}
+    tension = {s: v for s, v in zip(step, grouping.values("/grouping/tension", _SCALARS)) if v}
+    mass = {s: v for s, v in zip(step, grouping.values("/grouping/mass", _SCALARS)) if v}
+    labels = framings = None
+    for found, framing in zip(grouping.values("/grouping/tasks", "labels"),
+                              grouping.values("/grouping/tasks", "framings")):
+        if found is not None:
+            labels, framings = np.asarray(found, dtype=int), list(framing)
+    arrivals = {}
+    for entity in entities:
+        if entity.startswith("/grouping/arrivals/"):
+            regrouping = {s: _tensor(m) for s, m in zip(step, grouping.values(entity, _TENSOR)) if m}
+            if regrouping:
+                arrivals[int(entity.split("/")[3])] = np.stack([regrouping[s] for s in sorted(regrouping)])
+    arrivals = dict(sorted(arrivals.items()))
+
     episodes: dict[int, RecordedEpisode] = {}
-    arrivals: dict[int, dict[int, np.ndarray]] = {}
 
     def episode(n) -> RecordedEpisode:
         return episodes.setdefault(int(n), RecordedEpisode(int(n)))
 
-    wanted = ("/grouping/memberships", "/grouping/tension", "/grouping/mass", "/grouping/tasks",
-              "/demonstrations/paths", "/demonstrations/objects", "/speech/demonstration_vectors",
-              "/reproduction/selected", "/reproduction/neighbours", "/reproduction/object", "/reproduction/ideal_shape")
-    for chunk in chunks:
-        entity = chunk.entity_path
-        if not (entity in wanted or entity.startswith(("/episodes/", "/grouping/arrivals/"))
-                or (entity.startswith("/grouping/framing_") and entity.endswith("/demos"))):
-            continue  # what only the viewer needs: the growing paths, arrows, texts, sounds
-        index, data = _columns(chunk.to_record_batch())
-        rows = chunk.num_rows
-        col = {name: column.to_pylist() for name, column in data.items()
-               if not name.endswith((":colors", ":radii", ":value_range", ":media_type"))}
-        idx = {name: index[name].to_pylist() for name in ("grouping_step", "episode", "tick") if name in index}
-        for r in range(rows):
-            step = idx.get("grouping_step", [None] * rows)[r]
-            ep = idx.get("episode", [None] * rows)[r]
-            tick = idx.get("tick", [None] * rows)[r]
-            if entity.startswith("/grouping/arrivals/") and col["Tensor:data"][r]:
-                tensor = col["Tensor:data"][r][0]
-                arrivals.setdefault(int(entity.split("/")[3]), {})[step] = np.asarray(
-                    tensor["buffer"], dtype=float).reshape(tensor["shape"])
-            elif entity == "/grouping/memberships" and col["Tensor:data"][r]:
-                tensor = col["Tensor:data"][r][0]
-                steps[step] = np.asarray(tensor["buffer"], dtype=float).reshape(tensor["shape"])
-            elif entity in ("/grouping/tension", "/grouping/mass") and col.get("Scalars:scalars"):
-                (tension if entity.endswith("tension") else mass)[step] = col["Scalars:scalars"][r]
-            elif entity == "/grouping/tasks":
-                labels = np.asarray(col["labels"][r], dtype=int)
-                framings = list(col["framings"][r])
-            elif entity == "/demonstrations/paths":
-                demos = [np.asarray(s, dtype=float) for s in col["LineStrips2D:strips"][r]]
-                ids = list(col["LineStrips2D:labels"][r])
-            elif entity == "/demonstrations/objects":
-                objects = np.asarray(col["Points2D:positions"][r], dtype=float)
-            elif entity == "/speech/demonstration_vectors" and col["Tensor:data"][r]:
-                tensor = col["Tensor:data"][r][0]
-                speech = np.asarray(tensor["buffer"], dtype=float).reshape(tensor["shape"])
-            elif entity.startswith("/grouping/framing_") and entity.endswith("/demos") \
-                    and col.get("LineStrips2D:strips") and col["LineStrips2D:strips"][r]:
-                framed[entity.split("/")[2][len("framing_"):]] = [np.asarray(s, float)
-                                                                  for s in col["LineStrips2D:strips"][r]]
-                if not ids and col.get("LineStrips2D:labels"):
-                    ids = list(col["LineStrips2D:labels"][r])
-            elif ep is None:
-                continue
-            elif entity.startswith("/episodes/") and entity.endswith("/path"):
-                episode(ep).path = np.asarray(col["LineStrips2D:strips"][r][0], dtype=float)
-            elif entity.startswith("/episodes/") and entity.endswith("/score"):
-                episode(ep).score = {k: _first(v[r]) for k, v in col.items()}
-            elif entity == "/reproduction/selected":
-                episode(ep).selected_task = int(_first(col["task"][r]))
-                episode(ep).framing = str(_first(col["framing"][r]))
-            elif entity == "/reproduction/neighbours":
-                episode(ep).neighbours[int(tick)] = np.asarray(col["Points2D:positions"][r], dtype=float)
-            elif entity == "/reproduction/object" and col["Points2D:positions"][r]:
-                episode(ep).object_position = np.asarray(col["Points2D:positions"][r][0], dtype=float)
-            elif entity == "/reproduction/ideal_shape" and col["LineStrips2D:strips"][r]:
-                episode(ep).ideal_shape = np.asarray(col["LineStrips2D:strips"][r][0], dtype=float)
+    once = _Query(store, "episode", ["/reproduction/selected", "/reproduction/object", "/reproduction/ideal_shape",
+                                     "/episodes/**"])
+    number = once.timeline("episode")
+    for n, task, framing in zip(number, once.values("/reproduction/selected", "task"),
+                                once.values("/reproduction/selected", "framing")):
+        if task is not None:
+            episode(n).selected_task, episode(n).framing = int(_first(task)), str(_first(framing))
+    for n, position in zip(number, once.points("/reproduction/object")):
+        if position is not None and len(position):
+            episode(n).object_position = position[0]
+    for n, outline in zip(number, once.values("/reproduction/ideal_shape", _STRIPS)):
+        if outline:
+            episode(n).ideal_shape = np.asarray(outline[0], dtype=float)
+    for entity in entities:
+        if entity.startswith("/episodes/") and entity.endswith("/path"):
+            for n, strips in zip(number, once.values(entity, _STRIPS)):
+                if strips:
+                    episode(n).path = np.asarray(strips[0], dtype=float)
+        elif entity.startswith("/episodes/") and entity.endswith("/score"):
+            fields = {c.component: once.values(entity, c.component)
+                      for c in once.schema.columns_for(entity_path=entity)}
+            for row, n in enumerate(number):
+                if any(values[row] is not None for values in fields.values()):
+                    episode(n).score = {k: _first(values[row]) for k, values in fields.items()}
+
+    ticks = _Query(store, "reproduction_tick", ["/reproduction/neighbours"])
+    for n, tick, neighbours in zip(ticks.timeline("episode"), ticks.timeline("tick"),
+                                   ticks.points("/reproduction/neighbours")):
+        if neighbours is not None:
+            episode(n).neighbours[int(tick)] = neighbours
+
     if not steps and not episodes and not demos:
         raise ValueError(f"{path} holds no grouping, demonstrations or episodes of imitlang")
     order = sorted(steps)
@@ -537,5 +615,4 @@ def load(path: str | Path) -> RecordedRun:
         tension=np.array([tension.get(s, [np.nan] * n_candidates) for s in order], dtype=float),
         mass=np.array([mass.get(s, [np.nan] * n_candidates) for s in order], dtype=float),
         labels=labels, framings=framings, demonstration_ids=ids, demonstrations=demos, objects=objects,
-        speech=speech, framed=framed, episodes=[episodes[k] for k in sorted(episodes)],
-        arrivals={a: np.stack([steps_[s] for s in sorted(steps_)]) for a, steps_ in sorted(arrivals.items())})
+        speech=speech, framed=framed, episodes=[episodes[k] for k in sorted(episodes)], arrivals=arrivals)
