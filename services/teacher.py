@@ -16,10 +16,12 @@ uses) on 127.0.0.1 only. Every request needs the session's secret token
 (in the URL the terminal prints, as Jupyter does, or the
 ``X-Imitlang-Token`` header) and a ``Host`` of 127.0.0.1 or localhost;
 anything else is refused before any route, so another local process, or a
-web page the person visits, cannot teach through it. The bus work runs on
-one worker thread, in the order the page asked; a bad input (an empty
-drawing, a sound too long, a broken upload, a refusal by the learner) is a
-400 with the reason, and nothing is kept of it.
+web page the person visits, cannot teach through it. The body of each POST
+route is a pydantic model (:class:`DemonstrationRequest`, ...). The bus work
+runs on one worker thread, in the order the page asked; a bad input (a field
+missing or of the wrong kind, an empty drawing, a sound too long, a broken
+upload, a refusal by the learner) is a 400 with the reason in one line, and
+nothing is kept of it.
 """
 
 from __future__ import annotations
@@ -36,9 +38,11 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
 from aiohttp import web
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from imitlang.io.protocol import (
     Ack,
@@ -47,6 +51,7 @@ from imitlang.io.protocol import (
     EpisodeOutcome,
     EpisodeSetup,
     ExperimentSetup,
+    Finite,
     LearnRequest,
     LearnResult,
     ProtocolError,
@@ -84,6 +89,78 @@ TOKEN_HEADER = "X-Imitlang-Token"
 MAX_REQUEST_BYTES = 16 * 1024 * 1024
 
 
+# -- what the page sends ----------------------------------------------------------
+TablePoint = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+DrawnPoint = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+
+
+class PageRequest(BaseModel):
+    """Base of the bodies of the page's POST routes: unknown fields are an error.
+
+    They are the page's API, not messages of the bus: only the teacher reads
+    them, and it turns each into the protocol's own messages (a drawn
+    demonstration into a ``DemonstrationMessage`` with its ``Utterance``),
+    so they live beside it rather than in :mod:`imitlang.io.protocol`.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class EnvironmentRequest(PageRequest):
+    """``POST /api/environment``: the sounds the speech prototypes are learned from (II-A)."""
+
+    sounds: list[str] = Field(default=[], description="the person's words, each a base64 WAV; none for the "
+                                                      "synthesizer's sounds")
+
+
+class Heard(PageRequest):
+    """What the person said with a demonstration or a request for a reproduction."""
+
+    said: Literal["microphone", "synthesizer", "nothing"] = Field(description="how the word was said")
+    wav: str | None = Field(default=None, description="the microphone's recording, a base64 WAV")
+    word: str | None = Field(default=None, description="the typed word: what the synthesizer says, or the "
+                                                       "label of the microphone's word")
+
+
+class DemonstrationRequest(Heard):
+    """``POST /api/demonstration``: a drawn demonstration."""
+
+    points: list[DrawnPoint] = Field(description="the drawing, [x, y, t] in table units and seconds")
+    object: TablePoint = Field(description="the object's position [x, y]")
+
+
+class ReproductionRequest(Heard):
+    """``POST /api/reproduce``: a scene for the robot to reproduce a task in."""
+
+    hand: TablePoint = Field(description="the hand's start [x, y]")
+    object: TablePoint = Field(description="the object's position [x, y]")
+
+
+class FinishRequest(PageRequest):
+    """``POST /api/finish``: the end of the session (no field)."""
+
+
+def read_request(model: type[PageRequest], data: dict) -> PageRequest:
+    """Validate a request body as ``model``.
+
+    Raises
+    ------
+    TeachingError
+        One line: each wrong field, what it is, and what is wrong with it.
+    """
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        first: dict[str, str] = {}  # the first problem of each field (a drawing can have hundreds)
+        for e in exc.errors():
+            field = str(e["loc"][0]) if e["loc"] else ""
+            described = model.model_fields.get(field)
+            about = f" ({described.description})" if described is not None and described.description else ""
+            first.setdefault(field, f"{'.'.join(map(str, e['loc']))}{about}: {e['msg']}")
+        more = exc.error_count() - len(first)
+        raise TeachingError("; ".join(first.values()) + (f" (and {more} more)" if more else "")) from None
+
+
 class Teacher:
     """The teaching session over the bus: what the page asks for, one thing at a time.
 
@@ -116,18 +193,16 @@ class Teacher:
         self._synthesizer = None
 
     # -- what the person says -------------------------------------------------
-    def sound_of(self, said: str, wav: str | None, word: str | None) -> tuple[Sound, str | None]:
+    def sound_of(self, heard: Heard) -> tuple[Sound, str | None]:
         """The sound the learner hears, and the typed word (a label, or what the synthesizer says)."""
-        word = check_word(word) if word else None
-        if said == "microphone":
-            return read_wav(decode_base64(wav, "the microphone's recording"), "the microphone's recording"), word
-        if said == "synthesizer":
+        word = check_word(heard.word) if heard.word else None
+        if heard.said == "microphone":
+            return read_wav(decode_base64(heard.wav, "the microphone's recording"), "the microphone's recording"), word
+        if heard.said == "synthesizer":
             if word is None:
                 raise TeachingError("type the word the synthesizer is to say")
             return self.synthesizer().utterance(word, self.rng), word
-        if said == "nothing":
-            return make_silence(self.rng, COMMON_RATE), word  # room noise: silence is a sound (II-A)
-        raise TeachingError(f"said must be 'microphone', 'synthesizer' or 'nothing', not {said!r}")
+        return make_silence(self.rng, COMMON_RATE), word  # said nothing: room noise, silence is a sound (II-A)
 
     def synthesizer(self):
         if self._synthesizer is None:
@@ -155,24 +230,23 @@ class Teacher:
         log(ROLE, f"sent the setup and {len(sounds)} environment sounds ({'own voice' if own else 'synthesizer'})")
         return {"environment_sounds": len(sounds), "own_voice": bool(own)}
 
-    def demonstrate(self, points, object_position, said: str, wav: str | None, word: str | None) -> dict:
+    def demonstrate(self, drawn: DemonstrationRequest) -> dict:
         """Send one demonstration and, from the second on, have the learner regroup.
 
-        ``points`` (n, 3) are the drawing's x, y and t; ``said``, ``wav`` and
-        ``word`` what the person said (:meth:`sound_of`).
+        ``drawn.points`` (n, 3) are the drawing's x, y and t; the rest is
+        what the person said (:meth:`sound_of`).
         """
-        hand = drawn_hand(points, self.scenario.noise.step)  # the drawing's problems first: they are seen
+        hand = drawn_hand(drawn.points, self.scenario.noise.step)  # the drawing's problems first: they are seen
         if not self.ready:
             raise TeachingError("first give the learner its environment sounds (say a few words, or skip)")
-        obj = _point(object_position, "the object's position")
-        sound, word = self.sound_of(said, wav, word)
+        points, obj = np.asarray(drawn.points, dtype=float), np.asarray(drawn.object, dtype=float)
+        sound, word = self.sound_of(drawn)
         n = len(self.session.demonstrations)
         demo_id = f"demo-{n:03d}"
         message = DemonstrationMessage.from_arrays(demo_id, n, hand, obj, utterance=Utterance.from_sound(sound))
         self.bus.request(self.bus.keys.demo(demo_id), message, Ack, deadline=self.deadline)
-        self.session.demonstrations.append(TaughtDemonstration(demo_id, hand, np.asarray(points, float), obj, sound,
-                                                               said, word))
-        log(ROLE, f"demonstration {demo_id}: {len(hand)} samples, {said}" + (f" ({word})" if word else ""))
+        self.session.demonstrations.append(TaughtDemonstration(demo_id, hand, points, obj, sound, drawn.said, word))
+        log(ROLE, f"demonstration {demo_id}: {len(hand)} samples, {drawn.said}" + (f" ({word})" if word else ""))
         if n + 1 >= 2:
             self.bus.state = "waiting for the grouping"
             ids = [d.id for d in self.session.demonstrations]
@@ -181,14 +255,14 @@ class Teacher:
             self.bus.state = "teaching"
         return self.state()
 
-    def reproduce(self, hand_start, object_position, said: str, wav: str | None, word: str | None) -> dict:
+    def reproduce(self, asked: ReproductionRequest) -> dict:
         """A scene for the learner, then the episode for the robot; the path comes as robot states."""
         if self.learned is None:
             raise TeachingError("show the learner at least two demonstrations before asking for a reproduction")
         if self.moving is not None:
             raise TeachingError(f"the robot is still reproducing episode {self.moving}; wait until it is over")
-        hand, obj = _point(hand_start, "the hand's start"), _point(object_position, "the object's position")
-        sound, _ = self.sound_of(said, wav, word)
+        hand, obj = np.asarray(asked.hand, dtype=float), np.asarray(asked.object, dtype=float)
+        sound, _ = self.sound_of(asked)
         episode = self.episode
         selection = self.bus.request(
             self.bus.keys.scene(episode),
@@ -242,13 +316,6 @@ def decode_base64(text: str | None, what: str) -> bytes:
         raise TeachingError(f"{what} is a broken upload (not base64)") from None
 
 
-def _point(value, what: str) -> np.ndarray:
-    a = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else np.array([np.nan])
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise TeachingError(f"{what} must be two numbers, not {value!r}")
-    return a
-
-
 # -- the web page -------------------------------------------------------------
 def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
     """The aiohttp application: the page, its API, the robot's path as server-sent events.
@@ -280,14 +347,17 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
         except TimeoutError as exc:
             return web.json_response({"error": f"the learner or the robot did not answer: {exc}"}, status=503)
 
-    async def body(request) -> dict:
+    async def body(request, model: type[PageRequest]) -> PageRequest:
         try:
             data = await request.json()
         except (json.JSONDecodeError, UnicodeDecodeError, ValueError):
             raise TeachingError("the request is not JSON (a broken upload)") from None
         if not isinstance(data, dict):
             raise TeachingError("the request must be a JSON object")
-        return data
+        return read_request(model, data)
+
+    def refused(exc: TeachingError):
+        return web.json_response({"error": str(exc)}, status=400)
 
     async def index(request):
         return web.Response(text=page, content_type="text/html")
@@ -297,27 +367,25 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
 
     async def environment(request):
         try:
-            data = await body(request)
-            own = [read_wav(decode_base64(w, f"word {i + 1}"), f"word {i + 1}")
-                   for i, w in enumerate(data.get("sounds") or [])]
+            asked = await body(request, EnvironmentRequest)
+            own = [read_wav(decode_base64(w, f"word {i + 1}"), f"word {i + 1}") for i, w in enumerate(asked.sounds)]
         except TeachingError as exc:
-            return web.json_response({"error": str(exc)}, status=400)
+            return refused(exc)
         return await on_bus(teacher.start, own)
 
-    async def with_said(request, method, *where: str):
-        """``method`` on the bus worker, given the request's ``where`` fields and what was said."""
-        try:
-            data = await body(request)
-        except TeachingError as exc:
-            return web.json_response({"error": str(exc)}, status=400)
-        return await on_bus(method, *(data.get(k) for k in where), data.get("said", ""), data.get("wav"),
-                            data.get("word"))
-
     async def demonstration(request):
-        return await with_said(request, teacher.demonstrate, "points", "object")
+        try:
+            drawn = await body(request, DemonstrationRequest)
+        except TeachingError as exc:
+            return refused(exc)
+        return await on_bus(teacher.demonstrate, drawn)
 
     async def reproduce(request):
-        return await with_said(request, teacher.reproduce, "hand", "object")
+        try:
+            asked = await body(request, ReproductionRequest)
+        except TeachingError as exc:
+            return refused(exc)
+        return await on_bus(teacher.reproduce, asked)
 
     async def state(request):
         return await on_bus(teacher.state)
@@ -351,6 +419,10 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
                             headers={"Content-Disposition": 'attachment; filename="imitlang-session.zip"'})
 
     async def end(request):
+        try:
+            await body(request, FinishRequest)
+        except TeachingError as exc:
+            return refused(exc)
         finish.set()
         return web.json_response({"finished": True})
 

@@ -68,19 +68,30 @@ def test_bad_input_gets_its_reason_and_changes_nothing(session):
         ({"body": {"said": "microphone", "wav": wav_base64(11.0), "points": circle(obj), "object": obj}},
          "at most 10 s"),
         ({"body": {"said": "synthesizer", "points": circle(obj), "object": obj}}, "type the word"),
-        ({"body": {"said": "nothing", "points": circle(obj), "object": "here"}}, "object's position"),
-        ({"body": {"said": "shouting", "points": circle(obj), "object": obj}}, "said must be"),
+        ({"body": {"said": "nothing", "points": circle(obj), "object": "here"}},
+         "object (the object's position [x, y]): Input should be a valid list"),
+        ({"body": {"said": "nothing", "points": circle(obj)}}, "object (the object's position [x, y]): Field required"),
+        ({"body": {"said": "nothing", "points": [[0, 1.5]] * 20, "object": obj}},
+         "points.0 (the drawing, [x, y, t] in table units and seconds): List should have at least 3 items"),
+        ({"body": {"said": "shouting", "points": circle(obj), "object": obj}},
+         "said (how the word was said): Input should be 'microphone', 'synthesizer' or 'nothing'"),
+        ({"body": {"said": "nothing", "points": circle(obj), "object": obj, "colour": "red"}},
+         "colour: Extra inputs are not permitted"),
     ]
     for request, reason in bad:
         status, answer = session.call("/api/demonstration", request.get("body"), raw=request.get("raw"))
-        assert status == 400 and reason in answer["error"], (request, answer)
+        assert status == 400 and reason in answer["error"] and "\n" not in answer["error"], (request, answer)
+    status, answer = session.call("/api/reproduce", {"said": "nothing", "hand": [0], "object": obj})
+    assert status == 400 and answer["error"].startswith("hand (the hand's start [x, y]): List should have at least 2")
     status, answer = session.call("/api/reproduce", {"said": "nothing", "hand": [0, -1.4], "object": obj})
     assert status == 400 and "at least two demonstrations" in answer["error"]
+    status, answer = session.call("/api/environment", {"sounds": "apple"})
+    assert status == 400 and answer["error"].startswith("sounds (the person's words, each a base64 WAV"), answer
     status, state = session.call("/api/state")
     assert state["demonstrations"] == [] and state["learned"] is None
 
     status, answer = session.call("/api/demonstration", {"said": "nothing", "points": circle(obj), "object": obj})
-    assert status == 200 and [d["id"] for d in answer["demonstrations"]] == ["demo-000"]
+    assert status == 200 and [d["id"] for d in answer["demonstrations"]] == ["demo-000"], answer
     status, answer = session.call("/api/demonstration", {"said": "synthesizer", "word": "flower",
                                                          "points": circle([0.5, 1.2]), "object": [0.5, 1.2]})
     assert status == 200 and answer["learned"]["n_tasks"] >= 1 and len(answer["learned"]["labels"]) == 2
