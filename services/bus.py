@@ -1,6 +1,9 @@
 """Zenoh plumbing shared by the roles: config, liveliness, validated messages.
 
-A :class:`Service` owns one Zenoh session. Every subscriber and queryable
+A :class:`Service` owns one Zenoh session and carries a role's
+:class:`~imitlang.services.endpoint.Endpoint` (the queue, validation,
+refusals and dispatch, which it shares with the in-process
+:class:`~imitlang.services.local_bus.LocalBus`). Every subscriber and queryable
 callback only puts what arrived on one queue; the role's main thread takes
 items off it (:meth:`Service.next`) and does the work, so learning code never
 runs on a Zenoh thread and replies to queries are sent from the main thread.
@@ -20,30 +23,14 @@ credentials (:mod:`imitlang.services.security`).
 from __future__ import annotations
 
 import json
-import os
-import queue
-import socket
 import time
-from dataclasses import dataclass
 from typing import Any, Callable
 
 import zenoh
 
-from imitlang.io.protocol import (
-    MAX_PAYLOAD_BYTES,
-    Ack,
-    Control,
-    ErrorMessage,
-    Keys,
-    Message,
-    ProcessInfo,
-    ProtocolError,
-    StatusMessage,
-    decode,
-    encode,
-)
+from imitlang.io.protocol import Message, ProtocolError, decode, encode
 
-from .role_options import DEFAULT_GRACE
+from .endpoint import Endpoint, Item, Peers, log
 from .security import client_auth, router_auth
 
 __all__ = ["client_config", "router_config", "Service", "Item", "Peers", "log", "RELIABLE", "ALL_REPLIES"]
@@ -52,11 +39,6 @@ __all__ = ["client_config", "router_config", "Service", "Item", "Peers", "log", 
 RELIABLE = dict(congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
 #: Ask every matching queryable, keep every reply (``status/*`` gets one per role).
 ALL_REPLIES = dict(target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE)
-
-
-def log(role: str, text: str) -> None:
-    """One progress line on stdout, prefixed with the role."""
-    print(f"[{role}] {text}", flush=True)
 
 
 def _common(config: zenoh.Config) -> zenoh.Config:
@@ -92,59 +74,8 @@ def client_config(connect: str, timeout_ms: int = 30000, auth_dir: str | None = 
     return _common(config)
 
 
-class Peers:
-    """Which roles are up, and how long a missing one has been missing.
-
-    A liveliness DELETE comes when a role exits, but also for every role at
-    once when the router restarts, and after the lease when a role hangs;
-    so a role counts as gone only once it has been missing for ``grace``
-    seconds.
-    """
-
-    def __init__(self, grace: float = DEFAULT_GRACE) -> None:
-        self.grace = grace
-        self.up: set[str] = set()
-        self.missing_since: dict[str, float] = {}
-        self.returns: dict[str, int] = {}
-
-    def update(self, item: "Item", keys: Keys) -> None:
-        role = keys.last(item.key)
-        if item.kind == "alive":
-            if role in self.missing_since:
-                self.returns[role] = self.returns.get(role, 0) + 1
-            self.up.add(role)
-            self.missing_since.pop(role, None)
-        elif item.kind == "gone":
-            self.up.discard(role)
-            self.missing_since.setdefault(role, time.monotonic())
-
-    def gone(self, role: str) -> bool:
-        """Missing for longer than the grace period."""
-        since = self.missing_since.get(role)
-        return since is not None and time.monotonic() - since > self.grace
-
-    def all_gone(self, roles: tuple[str, ...]) -> bool:
-        """At least one of ``roles`` was seen, none is up, and each seen one is gone."""
-        seen = [r for r in roles if r in self.up or r in self.missing_since]
-        return bool(seen) and all(self.gone(r) for r in seen)
-
-    def lives(self) -> dict[str, int]:
-        """How many times each role came back: a change means something was interrupted."""
-        return dict(self.returns)
-
-
-@dataclass
-class Item:
-    """Something that arrived: a sample, a query, or a liveliness change."""
-
-    kind: str  # "sample" | "query" | "alive" | "gone"
-    key: str
-    payload: bytes | None
-    query: Any = None
-
-
-class Service:
-    """One role's session on the bus.
+class Service(Endpoint):
+    """One role's session on the bus: an :class:`~imitlang.services.endpoint.Endpoint` carried by Zenoh.
 
     Parameters
     ----------
@@ -156,16 +87,9 @@ class Service:
 
     def __init__(self, role: str, run_id: str, connect: str, connect_timeout_ms: int = 30000,
                  auth_dir: str | None = None) -> None:
-        self.role = role
-        self.keys = Keys(run_id)
-        self.info = ProcessInfo(role=role, pid=os.getpid(), host=socket.gethostname())
-        self.state = "starting"
-        self.errors = 0
-        self.status_extra: Callable[[], dict] = dict
-        self._queue: queue.Queue[Item] = queue.Queue()
+        super().__init__(role, run_id)
         self._declared: list[Any] = []
         self._publishers: dict[str, zenoh.Publisher] = {}
-        self.refusals: dict[str, int] = {}
         self.session = zenoh.open(client_config(connect, connect_timeout_ms, auth_dir, role))
         self._token = self.session.liveliness().declare_token(self.keys.alive(role))
         self.queryable(self.keys.status(role), direct=self._reply_status)
@@ -197,65 +121,7 @@ class Service:
             self._queue.put(Item(kind, str(sample.key_expr), None))
         self._declared.append(self.session.liveliness().declare_subscriber(key, on_token, history=True))
 
-    # -- receiving ------------------------------------------------------
-    def next(self, timeout: float) -> Item | None:
-        """The next item, or None after ``timeout`` seconds."""
-        try:
-            return self._queue.get(timeout=timeout)
-        except queue.Empty:
-            return None
-
-    def handle_next(self, handler: Callable[[Item], None], timeout: float) -> None:
-        """Hand the next item (if one comes within ``timeout``) to ``handler``.
-
-        An exception in the handler rejects that item with its message; the
-        service keeps serving.
-        """
-        item = self.next(timeout)
-        if item is None:
-            return
-        if item.payload is not None and len(item.payload) > MAX_PAYLOAD_BYTES:
-            self.reject(item, f"{len(item.payload)} bytes, above the limit of {MAX_PAYLOAD_BYTES}", "size")
-            return
-        try:
-            handler(item)
-        except Exception as exc:  # noqa: BLE001 - report and keep serving
-            self.reject(item, f"{type(exc).__name__}: {exc}")
-
-    def parse(self, model: type[Message], item: Item) -> Message | None:
-        """Validate an item's payload; on failure report it and return None."""
-        try:
-            return decode(model, item.payload)
-        except ProtocolError as exc:
-            self.reject(item, str(exc))
-            return None
-
-    def reject(self, item: Item, problem: str, reason: str = "invalid") -> None:
-        """Report rejected input on ``error/<role>`` (and to the querier), counted by ``reason`` in status."""
-        self.errors += 1
-        self.refusals[reason] = self.refusals.get(reason, 0) + 1
-        log(self.role, f"rejected {item.key}: {problem}")
-        message = ErrorMessage(role=self.role, key=item.key, problem=problem)
-        self.put(self.keys.error(self.role), message)
-        if item.query is not None:
-            self.reply(item, message, error=True)
-
     # -- sending --------------------------------------------------------
-    def lifecycle(self, item: Item, peers: "Peers") -> bool | None:
-        """What every serving role does alike with liveliness news and ``control``.
-
-        Liveliness news goes to ``peers`` (a role that disappears is given a
-        grace period). Returns True when a valid stop arrived on ``control``,
-        False for liveliness news, and None when the item is for the role's
-        own handler.
-        """
-        if item.kind in ("alive", "gone"):
-            peers.update(item, self.keys)
-            return False
-        if item.key == self.keys.control:
-            return self.parse(Control, item) is not None
-        return None
-
     def put(self, key: str, message: Message) -> None:
         """Publish reliably (blocking rather than dropping under congestion)."""
         publisher = self._publishers.get(key)
@@ -275,9 +141,6 @@ class Service:
         finally:
             query.drop()
             item.query = None
-
-    def ack(self, item: Item, id: str, ok: bool = True, detail: str = "") -> None:
-        self.reply(item, Ack(ok=ok, id=id, detail=detail))
 
     def request(self, key: str, message: Message | None, model: type[Message], timeout: float = 10.0,
                 deadline: float = 60.0, on_miss: Callable[[], None] | None = None) -> Message:
@@ -329,8 +192,7 @@ class Service:
         return roles
 
     def _reply_status(self, query: zenoh.Query) -> None:
-        status = StatusMessage(**self.info.model_dump(), state=self.state, errors=self.errors,
-                               refusals=dict(self.refusals), **self.status_extra())
+        status = self.status()
         # under its own key: the query's may be a wildcard (status/*), which the access control does not let it
         # answer on
         query.reply(self.keys.status(self.role), encode(status), encoding=zenoh.Encoding.APPLICATION_JSON)

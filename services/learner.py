@@ -52,7 +52,8 @@ from imitlang.numerics.seeds import SeedStreams
 from imitlang.speech.prototypes import encoder_from_settings
 from imitlang.speech.sound import Sound
 
-from .bus import Item, Peers, Service, log
+from .bus import Service
+from .endpoint import Endpoint, Handlers, Item, Peers, log
 from .store import TeachingStore
 
 ROLE = "learner"
@@ -61,7 +62,7 @@ ROLE = "learner"
 class LearnerService:
     """State of the learner role between messages."""
 
-    def __init__(self, bus: Service, recorder: Recorder, store: TeachingStore, grace: float) -> None:
+    def __init__(self, bus: Endpoint, recorder: Recorder, store: TeachingStore, grace: float) -> None:
         self.bus = bus
         self.recorder = recorder
         self.store = store
@@ -84,29 +85,30 @@ class LearnerService:
         bus.status_extra = lambda: dict(sounds=len(self.sounds), demonstrations=len(self.demos),
                                         tasks_found=len(self.tasks) if self.learned is not None else None,
                                         tasks=self.tasks, episode=self.episode, learned=self.learned is not None)
+        keys = bus.keys
+        #: The handler of each key the learner serves (queryables, and ``robot/state``).
+        self.handlers: Handlers = {
+            keys.learner_setup: self.on_setup,
+            keys.sound(): self.on_sound,
+            keys.demo(): self.on_demo,
+            keys.learner_learn: self.on_learn,
+            keys.scene(): self.on_scene,
+            keys.learner_holds: self.on_holds,
+            keys.robot_state: self.on_state,
+        }
 
     # -- the queue --------------------------------------------------------
     def handle(self, item: Item) -> None:
-        keys = self.bus.keys
+        """Liveliness news and ``control`` as every role, then the item's handler (:attr:`handlers`)."""
         stop = self.bus.lifecycle(item, self.peers)
         if stop is not None:
             self.stopped = self.stopped or stop
-        elif item.key == keys.learner_setup:
-            self.on_setup(item)
-        elif item.key.startswith(keys.demo("")):
-            self.on_demo(item)
-        elif item.key.startswith(keys.sound("")):
-            self.on_sound(item)
-        elif item.key == keys.learner_learn:
-            self.on_learn(item)
-        elif item.key.startswith(keys.scene("")):
-            self.on_scene(item)
-        elif item.key == keys.learner_holds and item.query is not None:
+        else:
+            self.bus.dispatch(item, self.handlers)
+
+    def on_holds(self, item: Item) -> None:
+        if item.query is not None:
             self.bus.reply(item, self.holdings())
-        elif item.key == keys.robot_state:
-            self.on_state(item)
-        elif item.query is not None:
-            self.bus.reject(item, f"no handler for {item.key}", "unknown key")
 
     def holdings(self) -> LearnerHoldings:
         return LearnerHoldings(setup=self.setup is not None, sound_ids=sorted(self.sounds),

@@ -28,10 +28,11 @@ import numpy as np
 
 from imitlang.io.protocol import EpisodeOutcome, EpisodeSetup, RobotCommand, RobotState, encode
 from imitlang.io.recording import Recorder
-from imitlang.world.control import Episode, StopRule
+from imitlang.world.control import Episode
 from imitlang.world.simulated_robot import SimulatedRobot
 
-from .bus import Item, Peers, Service, log
+from .bus import Service
+from .endpoint import Endpoint, Handlers, Item, Peers, log
 
 ROLE = "robot"
 
@@ -39,7 +40,7 @@ ROLE = "robot"
 class RobotService:
     """State of the robot role between messages."""
 
-    def __init__(self, bus: Service, recorder: Recorder, resend: float, give_up: float, grace: float) -> None:
+    def __init__(self, bus: Endpoint, recorder: Recorder, resend: float, give_up: float, grace: float) -> None:
         self.bus = bus
         self.recorder = recorder
         self.resend = resend
@@ -53,34 +54,52 @@ class RobotService:
         self.running: tuple[int, int] | None = None
         self.stopped = False
         bus.status_extra = lambda: dict(episode=None if self.running is None else self.running[0])
+        #: The handler of each key the robot serves (``robot/setup/*``, and ``robot/command``).
+        self.handlers: Handlers = {bus.keys.robot_command: self.on_command, bus.keys.robot_setup(): self.on_setup}
 
     def handle(self, item: Item) -> None:
-        keys = self.bus.keys
+        """Liveliness news and ``control`` as every role, then the item's handler (:attr:`handlers`)."""
         stop = self.bus.lifecycle(item, self.peers)
         if stop is not None:
             self.stopped = self.stopped or stop
-        elif item.key == keys.robot_command:
-            command = self.bus.parse(RobotCommand, item)
-            if command is not None:
-                self.commands[(command.episode, command.attempt, command.tick)] = command
-        elif item.key.startswith(keys.robot_setup("")):
-            setup = self.bus.parse(EpisodeSetup, item)
-            if setup is None:
-                return
-            self.bus.ack(item, str(setup.episode))
-            if (setup.episode, setup.attempt) in self.seen:  # a resend
-                return
-            self.seen.add((setup.episode, setup.attempt))
-            self.pending.append(setup)
-        elif item.query is not None:
-            self.bus.reject(item, f"no handler for {item.key}", "unknown key")
+        else:
+            self.bus.dispatch(item, self.handlers)
+
+    def on_command(self, item: Item) -> None:
+        command = self.bus.parse(RobotCommand, item)
+        if command is not None:
+            self.commands[(command.episode, command.attempt, command.tick)] = command
+
+    def on_setup(self, item: Item) -> None:
+        """Acknowledge an episode's setup and queue it, once per (episode, attempt)."""
+        setup = self.bus.parse(EpisodeSetup, item)
+        if setup is None:
+            return
+        self.bus.ack(item, str(setup.episode))
+        if (setup.episode, setup.attempt) in self.seen:  # a resend
+            return
+        self.seen.add((setup.episode, setup.attempt))
+        self.pending.append(setup)
+
+    def outcome_of(self, key: str) -> EpisodeOutcome | None:
+        """The outcome of the finished episode ``episode/<n>`` names; None if there is none."""
+        episode = self.bus.keys.last(key)
+        return self.outcomes.get(int(episode)) if episode.isdigit() else None
 
     def serve_outcome(self, query) -> None:
-        """Direct answer of ``episode/<n>`` from the finished episodes."""
-        episode = self.bus.keys.last(str(query.key_expr))
-        outcome = self.outcomes.get(int(episode)) if episode.isdigit() else None
+        """Direct answer of ``episode/<n>`` from the finished episodes (a Zenoh query)."""
+        outcome = self.outcome_of(str(query.key_expr))
         if outcome is not None:
             query.reply(query.key_expr, encode(outcome))
+
+    def run_next(self) -> EpisodeOutcome | None:
+        """Run the first pending episode and publish its outcome; None when a later attempt supersedes it."""
+        setup = self.pending.popleft()
+        if self.superseded(setup):
+            return None
+        outcome = self.run_episode(setup)
+        self.bus.put(self.bus.keys.episode(outcome.episode), outcome)
+        return outcome
 
     def superseded(self, setup: EpisodeSetup) -> bool:
         return any(p.episode == setup.episode and p.attempt > setup.attempt for p in self.pending)
@@ -109,11 +128,8 @@ class RobotService:
         """Closed loop until the episode is over, or no command comes."""
         self.running = (setup.episode, setup.attempt)
         self.bus.state = f"episode {setup.episode}"
-        stop = None if setup.stop is None else StopRule(
-            np.array(setup.stop.outline), np.array(setup.stop.center), setup.stop.scale, setup.stop.laps,
-            setup.check_every, setup.stop.measure)
         episode = Episode(SimulatedRobot(np.array(setup.hand_start), np.array(setup.object_position)),
-                          setup.n_ticks, stop)
+                          setup.n_ticks, setup.stop_rule())
         ended_by, detail = None, ""
         while not episode.over:
             tick = episode.ticks
@@ -161,11 +177,7 @@ def serve(args) -> int:
                 log(ROLE, f"the demonstrator has been gone for {args.grace:g} s; stopping")
                 break
             if service.pending:
-                setup = service.pending.popleft()
-                if service.superseded(setup):
-                    continue
-                outcome = service.run_episode(setup)
-                bus.put(k.episode(outcome.episode), outcome)
+                service.run_next()
                 continue
             bus.handle_next(service.handle, 0.5)
     recorder.close()

@@ -21,6 +21,7 @@ from typing import Annotated, Literal, TypeVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from imitlang.world import control
 from imitlang.world.control import CHECK_EVERY, EPISODE_LAPS
 
 __all__ = [
@@ -248,6 +249,17 @@ class StopRule(Message):
     laps: Finite = EPISODE_LAPS
     measure: Literal["winding", "progress", "stroke"] = "winding"
 
+    @classmethod
+    def from_rule(cls, rule: control.StopRule) -> "StopRule":
+        """The message of the world's rule (its ``check_every`` travels in :class:`EpisodeSetup`)."""
+        return cls(outline=np.asarray(rule.outline, float).tolist(), center=np.asarray(rule.center, float).tolist(),
+                   scale=rule.scale, laps=rule.laps, measure=rule.measure)
+
+    def to_rule(self, check_every: int = CHECK_EVERY) -> control.StopRule:
+        """The world's rule, checked every ``check_every`` ticks."""
+        return control.StopRule(np.array(self.outline), np.array(self.center), self.scale, self.laps, check_every,
+                                self.measure)
+
 
 class EpisodeSetup(Message):
     """Demonstrator -> robot: place hand and object, then run the episode."""
@@ -259,6 +271,10 @@ class EpisodeSetup(Message):
     n_ticks: int = Field(ge=1)
     check_every: int = Field(default=CHECK_EVERY, ge=1)
     stop: StopRule | None = None
+
+    def stop_rule(self) -> control.StopRule | None:
+        """The world's rule for ending the episode; None: it lasts ``n_ticks``."""
+        return None if self.stop is None else self.stop.to_rule(self.check_every)
 
 
 class RobotState(Message):
