@@ -39,17 +39,16 @@ from imitlang.world.scenario import ScenarioError, builtin_scenarios, load_scena
 __all__ = ["main", "build_parser"]
 
 
-def _evaluate_one(job: tuple) -> dict:
+def _evaluate_one(job: tuple):
     from imitlang.evaluation.experiment import run_seed
+    from imitlang.evaluation.records import EvaluatedSeed
     from imitlang.evaluation.setup import experiment_setup
 
     args, seed = job
 
     scenario, config, hearing = experiment_setup(args, seed)
     record = run_seed(scenario, seed, config, hearing, method=args.method, incremental=args.incremental)
-    record["trigger_words"] = scenario.trigger_words
-    record["speech_source"] = hearing.description()
-    return record
+    return EvaluatedSeed(**dict(record), trigger_words=scenario.trigger_words, speech_source=hearing.description())
 
 
 def _progress(done: int, total: int, started: float, note: str = "") -> None:
@@ -65,32 +64,31 @@ def _progress(done: int, total: int, started: float, note: str = "") -> None:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from imitlang.evaluation.records import ResultsFile, write_json
     from imitlang.evaluation.results import ORACLE_NOTE, print_results
     from imitlang.evaluation.setup import experiment_setup
 
     scenario, config, hearing = experiment_setup(args)  # fail early on a bad scenario or speech source
     jobs = args.jobs or min(len(args.seeds), os.cpu_count() or 1)
     started = time.time()
-    records: list[dict] = []
+    records = []
     _progress(0, len(args.seeds), started)
     work = [(args, seed) for seed in args.seeds]
     pool = ProcessPoolExecutor(jobs) if jobs > 1 else None
     try:
         for record in (pool.map if pool else map)(_evaluate_one, work):
             records.append(record)
-            _progress(len(records), len(args.seeds), started, f"seed {record['seed']} done")
+            _progress(len(records), len(args.seeds), started, f"seed {record.seed} done")
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
-    speech = records[0]["speech_source"] if records else hearing.description()
+    speech = records[0].speech_source if records else hearing.description()
     note = ORACLE_NOTE if args.speech == "oracle" else json.dumps(speech.get("source", speech))
     summary = print_results(records, note)
     if args.json:
-        out = {"scenario": scenario.name, "variant": config.name, "method": args.method,
-               "incremental": args.incremental, "speech": speech,
-               "seeds": records, "summary": summary}
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
+        write_json(args.json, ResultsFile(scenario=scenario.name, variant=config.name, method=args.method,
+                                          incremental=args.incremental, speech=speech, seeds=records,
+                                          summary=summary))
         print(f"wrote {args.json}")
     return 0
 

@@ -37,6 +37,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from imitlang.evaluation.records import RunRecord, read_json
 from imitlang.evaluation.results import ORACLE_NOTE, print_episodes, print_results
 from imitlang.evaluation.setup import experiment_setup
 from imitlang.io.recording import save_blueprint, send_blueprint
@@ -109,16 +110,15 @@ def merge(parts: list[Path], out: Path) -> None:
         raise RuntimeError(f"rerun rrd merge failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
 
 
-def print_run(record: dict, out=sys.stdout) -> None:
+def print_run(record: RunRecord, out=sys.stdout) -> None:
     """The results of a run: one line per episode, the seed's line and summary, the processes."""
     print(file=out)
     print_episodes(record, out)
     print(file=out)
-    speech = record.get("speech_source", {})
+    speech = record.speech_source
     note = ORACLE_NOTE if speech.get("kind") == "oracle" else json.dumps(speech.get("source", speech))
     print_results([record], note, out)
-    print("processes: " + ", ".join(f"{p['role']} (pid {p['pid']}, {p['host']})" for p in record["processes"]),
-          file=out)
+    print("processes: " + ", ".join(f"{p.role} (pid {p.pid}, {p.host})" for p in record.processes), file=out)
 
 
 def _stop(procs: dict[str, subprocess.Popen], pgid: int | None, grace: float) -> None:
@@ -315,8 +315,7 @@ def serve(args) -> int:
         merge(runner.parts(), rrd)
         if not getattr(args, "keep_parts", False):
             shutil.rmtree(parts_dir, ignore_errors=True)
-        record = json.loads(results.read_text())
-        print_run(record)
+        print_run(read_json(RunRecord, results))
         restarted = {k: n - 1 for k, n in runner.lives.items() if n > 1}
         if restarted:
             print("restarted: " + ", ".join(f"{k} {n} times" for k, n in restarted.items()), flush=True)

@@ -46,14 +46,14 @@ def short_scenario(folder: Path) -> Path:
 
 
 def reference(scenario: Path, seed: int) -> dict:
-    """The undisturbed single-process result of the same seed (oracle speech)."""
+    """The undisturbed single-process result of the same seed (oracle speech), as a results file holds it."""
     from imitlang.evaluation.experiment import run_seed
     from imitlang.evaluation.oracle import OracleHearing
     from imitlang.learning.multitask_learner import learner_config
     from imitlang.world.scenario import load_scenario
 
     loaded = load_scenario(str(scenario))
-    return run_seed(loaded, seed, learner_config("default"), OracleHearing(loaded.trigger_words))
+    return run_seed(loaded, seed, learner_config("default"), OracleHearing(loaded.trigger_words)).model_dump()
 
 
 def same_results(record: dict, ref: dict) -> list[str]:

@@ -1,52 +1,43 @@
 """The paper's experiment end to end, over several seeds, through the command line."""
 
-import json
-
 import pytest
 
 from imitlang.cli import main
+from imitlang.evaluation.records import ResultsFile, read_json
 
 
-def _evaluate(tmp_path, *args):
+def _evaluate(tmp_path, *args) -> ResultsFile:
+    """``imitlang evaluate ... --json``, its file read as the record it must be."""
     out = tmp_path / "results.json"
     assert main(["evaluate", "--scenario", "paper2010", *args, "--json", str(out)]) == 0
-    return json.loads(out.read_text())
-
-
-KEYS = {
-    "seed", "tasks_found", "ari", "certain_fraction", "framings_correct", "framings_total",
-    "speech_relevance_correct", "speech_relevance_total", "selection_correct", "selection_total",
-    "reproduction_success", "reproduction_total", "reproduction_error_median",
-}
+    return read_json(ResultsFile, out)
 
 
 @pytest.mark.slow
 def test_default_variant_over_four_seeds(tmp_path):
     results = _evaluate(tmp_path, "--seeds", "0-3", "--speech", "oracle")
-    assert results["variant"] == "default" and results["speech"]["kind"] == "oracle"
-    assert results["speech"]["ablation"] is True
-    seeds = results["seeds"]
-    assert [s["seed"] for s in seeds] == [0, 1, 2, 3]
-    for s in seeds:
-        assert KEYS <= set(s)
-    perfect = [s for s in seeds if s["ari"] == 1.0 and s["tasks_found"] == 5]
+    assert results.variant == "default" and results.speech["kind"] == "oracle"
+    assert results.speech["ablation"] is True
+    seeds = results.seeds
+    assert [s.seed for s in seeds] == [0, 1, 2, 3]
+    perfect = [s for s in seeds if s.ari == 1.0 and s.tasks_found == 5]
     assert len(perfect) >= 3
     for s in perfect:
-        assert s["framings_correct"] == 5
-        assert s["speech_relevance_correct"] == 5  # speech matters for a, b, c and not for d, e
-    total = lambda k: sum(s[k] for s in seeds)  # noqa: E731
+        assert s.framings_correct == 5
+        assert s.speech_relevance_correct == 5  # speech matters for a, b, c and not for d, e
+    total = lambda k: sum(getattr(s, k) for s in seeds)  # noqa: E731
     # The issue's thresholds over 20 seeds are 98 % and 90 %; these 4 seeds measured 80/80 and 80/80.
     assert total("selection_correct") >= 0.975 * total("selection_total")
     assert total("reproduction_success") >= 0.9 * total("reproduction_total")
-    assert results["summary"]["selection_rate_in_perfect_seeds"] >= 0.975
-    assert results["summary"]["seeds"] == 4
+    assert results.summary.selection_rate_in_perfect_seeds >= 0.975
+    assert results.summary.seeds == 4
 
 
 @pytest.mark.slow
 def test_paper_variant_runs_and_reports(tmp_path, capsys):
     results = _evaluate(tmp_path, "--seeds", "0-1", "--speech", "oracle", "--variant", "paper")
-    assert results["variant"] == "paper"
-    assert len(results["seeds"]) == 2
+    assert results.variant == "paper"
+    assert len(results.seeds) == 2
     printed = capsys.readouterr().out
     assert "ORACLE ablation" in printed and "perfect grouping" in printed
 
@@ -54,10 +45,10 @@ def test_paper_variant_runs_and_reports(tmp_path, capsys):
 @pytest.mark.slow
 def test_audio_from_the_synthesizer(tmp_path):
     results = _evaluate(tmp_path, "--seeds", "0-1")
-    assert results["speech"]["kind"] == "audio"
-    assert results["speech"]["source"]["kind"] == "synthesizer"
-    for s in results["seeds"]:
-        assert s["ari"] == 1.0 and s["tasks_found"] == 5  # grouping never uses speech
+    assert results.speech["kind"] == "audio"
+    assert results.speech["source"]["kind"] == "synthesizer"
+    for s in results.seeds:
+        assert s.ari == 1.0 and s.tasks_found == 5  # grouping never uses speech
 
 
 @pytest.mark.slow
@@ -70,17 +61,17 @@ def test_fsdd_digits_meet_the_learner_thresholds(tmp_path, fsdd, held_out):
     if held_out:
         args += ["--prototype-speakers", "jackson,nicolas"]
     results = _evaluate(tmp_path, *args)
-    assert results["speech"]["kind"] == "audio" and results["speech"]["source"]["kind"] == "directory"
-    seeds = results["seeds"]
-    perfect = [s for s in seeds if s["ari"] == 1.0 and s["tasks_found"] == 5]
+    assert results.speech["kind"] == "audio" and results.speech["source"]["kind"] == "directory"
+    seeds = results.seeds
+    perfect = [s for s in seeds if s.ari == 1.0 and s.tasks_found == 5]
     assert len(perfect) >= 9  # 19 of 20 in the learner issue
     for s in perfect:
-        assert s["framings_correct"] == 5
-    total = lambda k: sum(s[k] for s in seeds)  # noqa: E731
+        assert s.framings_correct == 5
+    total = lambda k: sum(getattr(s, k) for s in seeds)  # noqa: E731
     assert total("speech_relevance_correct") == total("speech_relevance_total")
     assert total("selection_correct") >= 0.98 * total("selection_total")
     assert total("reproduction_success") >= 0.9 * total("reproduction_total")
-    assert min(results["summary"]["reproduction_rate_per_task"].values()) >= 0.9  # every task included
+    assert min(results.summary.reproduction_rate_per_task.values()) >= 0.9  # every task included
 
 
 def test_a_trigger_word_missing_from_the_speech_dir_lists_the_words_there(tmp_path, capsys):

@@ -82,6 +82,21 @@ def test_scene_message_carries_no_task():
     assert fields == {"episode", "attempt", "hand_start", "object_position", "speech", "utterance"}
 
 
+def test_a_stop_rule_crosses_the_bus_as_the_world_has_it():
+    from imitlang.world.control import StopRule
+    from imitlang.world.shapes import outline
+
+    rule = StopRule(outline("square", 1.0, np.array([0.3, -0.2]), "cw"), np.array([0.3, -0.2]), 0.5, 1.5, 10,
+                    "progress")
+    setup = p.EpisodeSetup(episode=0, hand_start=(0, 0), object_position=(1, 1), n_ticks=60,
+                           check_every=rule.check_every, stop=p.StopRule.from_rule(rule))
+    back = p.decode(p.EpisodeSetup, p.encode(setup)).stop_rule()
+    assert isinstance(back, StopRule)
+    assert np.array_equal(back.outline, rule.outline) and np.array_equal(back.center, rule.center)
+    assert (back.scale, back.laps, back.check_every, back.measure) == (0.5, 1.5, 10, "progress")
+    assert p.EpisodeSetup(episode=0, hand_start=(0, 0), object_position=(1, 1), n_ticks=60).stop_rule() is None
+
+
 def test_every_model_exports_a_json_schema():
     schemas = p.json_schemas()
     assert {"DemonstrationMessage", "RobotState", "RobotCommand", "EpisodeOutcome", "StatusMessage",

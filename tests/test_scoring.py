@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from imitlang.evaluation.records import EpisodeRecord, SeedRecord, Summary
 from imitlang.evaluation.results import ORACLE_NOTE, is_perfect, print_episodes, print_results, summarize
 from imitlang.evaluation.scoring import majority_labels, score_episode, score_tasks, seed_record
 from imitlang.world.control import EPISODE_LAPS, StopRule
@@ -29,21 +30,6 @@ SCENARIO = Scenario.model_validate({
 })
 TASK_A, TASK_C = SCENARIO.tasks
 OBJECT = np.array([0.4, 1.5])
-
-# The keys of a per-seed record, as docs/results.md lists them.
-SEED_KEYS = {
-    "seed", "tasks_found", "ari", "certain_fraction", "framings_correct", "framings_total",
-    "speech_relevance_correct", "speech_relevance_total", "selection_correct", "selection_total",
-    "reproduction_success", "reproduction_total", "reproduction_error_median", "tasks", "episodes",
-}
-EPISODE_KEYS = {"episode", "task", "selected_task", "selection_correct", "framing", "ticks",
-                "reproduction_error", "laps", "success"}
-SUMMARY_KEYS = {
-    "seeds", "perfect_grouping_seeds", "mean_ari", "mean_certain_fraction", "framings_correct_in_perfect_seeds",
-    "framing_rate", "speech_relevance_rate", "selection_rate", "reproduction_rate",
-    "speech_relevance_rate_in_perfect_seeds", "selection_rate_in_perfect_seeds", "reproduction_rate_per_task",
-}
-
 
 def _traced(task, object_position, laps: float) -> np.ndarray:
     """A path going ``laps`` times exactly along the task's ideal outline in the scene."""
@@ -73,14 +59,14 @@ def test_score_tasks_all_right():
     records, framings_ok, speech_ok = score_tasks(
         SCENARIO, truth, labels, ["absolute", "object"], [False, True], [0.1, 0.87654])
     assert (framings_ok, speech_ok) == (2, 2)
-    assert [r["task"] for r in records] == ["a", "c"]
+    assert [r.task for r in records] == ["a", "c"]
     a, c = records
-    assert a["found_task"] == 1 and c["found_task"] == 0
-    assert a["framing"] == "object" and a["framing_correct"]
-    assert c["framing"] == "absolute" and c["framing_correct"]
-    assert a["speech_triggers"] is True and a["speech_relevance_correct"]
-    assert c["speech_triggers"] is False and c["speech_relevance_correct"]
-    assert a["speech_relevance"] == 0.8765
+    assert a.found_task == 1 and c.found_task == 0
+    assert a.framing == "object" and a.framing_correct
+    assert c.framing == "absolute" and c.framing_correct
+    assert a.speech_triggers is True and a.speech_relevance_correct
+    assert c.speech_triggers is False and c.speech_relevance_correct
+    assert a.speech_relevance == 0.8765
 
 
 def test_score_tasks_wrong_framing_and_speech_verdicts_are_counted():
@@ -91,15 +77,15 @@ def test_score_tasks_wrong_framing_and_speech_verdicts_are_counted():
         SCENARIO, truth, labels, ["absolute", "absolute"], [False, True], [0.0, 0.9])
     assert framings_ok == 1
     assert speech_ok == 0
-    assert [r["framing_correct"] for r in records] == [False, True]
-    assert [r["speech_relevance_correct"] for r in records] == [False, False]
+    assert [r.framing_correct for r in records] == [False, True]
+    assert [r.speech_relevance_correct for r in records] == [False, False]
 
 
 def test_score_tasks_merged_tasks_are_judged_on_the_same_found_task():
     truth = ["a", "c", "a", "c"]
     labels = np.zeros(4, dtype=int)
     records, framings_ok, speech_ok = score_tasks(SCENARIO, truth, labels, ["object"], [True], [0.7])
-    assert [r["found_task"] for r in records] == [0, 0]
+    assert [r.found_task for r in records] == [0, 0]
     assert framings_ok == 1 and speech_ok == 1
 
 
@@ -132,43 +118,43 @@ def test_ideal_shape_stop_rule_is_two_laps_of_the_same_outline():
 def test_score_episode_perfect_path_succeeds(task):
     path = _traced(task, OBJECT, 1.5)
     record = score_episode(3, task, OBJECT, task.name, "object", path)
-    assert set(record) == EPISODE_KEYS
-    assert record["episode"] == 3
-    assert record["task"] == task.name
-    assert record["selection_correct"] is True
-    assert record["ticks"] == len(path) - 1
-    assert record["success"] is True
-    assert record["reproduction_error"] < 0.01
+    assert isinstance(record, EpisodeRecord)
+    assert record.episode == 3
+    assert record.task == task.name
+    assert record.selection_correct is True
+    assert record.ticks == len(path) - 1
+    assert record.success is True
+    assert record.reproduction_error < 0.01
     sign = 1 if task.direction == "ccw" else -1
-    assert sign * record["laps"] == pytest.approx(1.5, abs=0.01)
+    assert sign * record.laps == pytest.approx(1.5, abs=0.01)
 
 
 def test_score_episode_straight_path_fails():
     start = OBJECT + [0.5, 0.0]  # on the circle of task a
     path = start + np.outer(np.arange(200), [0.0, 0.03])
     record = score_episode(0, TASK_A, OBJECT, "c", "absolute", path)
-    assert record["success"] is False
-    assert record["selection_correct"] is False
-    assert record["selected_task"] == "c"
-    assert record["framing"] == "absolute"
-    assert record["reproduction_error"] > 0.2
-    assert abs(record["laps"]) < 0.5
+    assert record.success is False
+    assert record.selection_correct is False
+    assert record.selected_task == "c"
+    assert record.framing == "absolute"
+    assert record.reproduction_error > 0.2
+    assert abs(record.laps) < 0.5
 
 
 def test_score_episode_wrong_direction_fails():
     path = _traced(TASK_A, OBJECT, 1.5)[::-1]
     record = score_episode(0, TASK_A, OBJECT, "a", "object", path)
-    assert record["reproduction_error"] < 0.01
-    assert record["laps"] < 0
-    assert record["success"] is False
+    assert record.reproduction_error < 0.01
+    assert record.laps < 0
+    assert record.success is False
 
 
 def test_score_episode_path_that_never_reaches_the_shape():
     path = np.column_stack([np.linspace(5, 6, 50), np.full(50, 5.0)])
     record = score_episode(0, TASK_A, OBJECT, None, "object", path)
-    assert math.isinf(record["reproduction_error"])
-    assert record["success"] is False
-    assert record["selection_correct"] is False
+    assert math.isinf(record.reproduction_error)
+    assert record.success is False
+    assert record.selection_correct is False
 
 
 # --- seed_record -----------------------------------------------------------
@@ -180,58 +166,58 @@ def _episodes():
     return [good, bad]
 
 
-def test_seed_record_has_the_documented_keys_and_totals():
+def test_seed_record_totals():
     truth = ["a", "c", "a", "c", "a"]
     labels = np.array([1, 0, 1, 0, 1])
     episodes = _episodes()
     record = seed_record(7, SCENARIO, truth, labels, 2, 0.8, (["absolute", "object"], [False, True], [0.1, 0.9]),
                          episodes)
-    assert set(record) == SEED_KEYS
-    assert record["seed"] == 7
-    assert record["tasks_found"] == 2
-    assert record["ari"] == pytest.approx(1.0)
-    assert record["certain_fraction"] == 0.8
-    assert (record["framings_correct"], record["framings_total"]) == (2, 2)
-    assert (record["speech_relevance_correct"], record["speech_relevance_total"]) == (2, 2)
-    assert (record["selection_correct"], record["selection_total"]) == (1, 2)
-    assert (record["reproduction_success"], record["reproduction_total"]) == (1, 2)
-    errors = [e["reproduction_error"] for e in episodes]
-    assert record["reproduction_error_median"] == pytest.approx(np.median(errors))
-    assert [t["task"] for t in record["tasks"]] == ["a", "c"]
-    assert record["episodes"] is episodes
+    assert isinstance(record, SeedRecord)
+    assert record.seed == 7
+    assert record.tasks_found == 2
+    assert record.ari == pytest.approx(1.0)
+    assert record.certain_fraction == 0.8
+    assert (record.framings_correct, record.framings_total) == (2, 2)
+    assert (record.speech_relevance_correct, record.speech_relevance_total) == (2, 2)
+    assert (record.selection_correct, record.selection_total) == (1, 2)
+    assert (record.reproduction_success, record.reproduction_total) == (1, 2)
+    errors = [e.reproduction_error for e in episodes]
+    assert record.reproduction_error_median == pytest.approx(np.median(errors))
+    assert [t.task for t in record.tasks] == ["a", "c"]
+    assert record.episodes == episodes
 
 
 def test_seed_record_without_episodes_has_no_median():
     record = seed_record(0, SCENARIO, ["a", "c"], np.array([0, 1]), 2, 1.0,
                          (["object", "absolute"], [True, False], [0.9, 0.0]), [])
-    assert record["reproduction_error_median"] is None
-    assert record["selection_total"] == record["reproduction_total"] == 0
+    assert record.reproduction_error_median is None
+    assert record.selection_total == record.reproduction_total == 0
 
 
 def test_seed_record_ari_drops_when_tasks_merge():
     record = seed_record(0, SCENARIO, ["a", "c", "a", "c"], np.zeros(4, dtype=int), 1, 1.0,
                          (["object"], [True], [0.9]), [])
-    assert record["ari"] == pytest.approx(0.0)
-    assert record["tasks_found"] == 1
+    assert record.ari == pytest.approx(0.0)
+    assert record.tasks_found == 1
 
 
 # --- summarize, print_results, print_episodes ------------------------------
 
 
 def _record(seed, ari, tasks_found, framings, speech, selection, success, episodes, error=0.05, certain=1.0):
-    return {
-        "seed": seed, "tasks_found": tasks_found, "ari": ari, "certain_fraction": certain,
-        "framings_correct": framings[0], "framings_total": framings[1],
-        "speech_relevance_correct": speech[0], "speech_relevance_total": speech[1],
-        "selection_correct": selection[0], "selection_total": selection[1],
-        "reproduction_success": success[0], "reproduction_total": success[1],
-        "reproduction_error_median": error, "tasks": [], "episodes": episodes,
-    }
+    return SeedRecord(
+        seed=seed, tasks_found=tasks_found, ari=ari, certain_fraction=certain,
+        framings_correct=framings[0], framings_total=framings[1],
+        speech_relevance_correct=speech[0], speech_relevance_total=speech[1],
+        selection_correct=selection[0], selection_total=selection[1],
+        reproduction_success=success[0], reproduction_total=success[1],
+        reproduction_error_median=error, tasks=[], episodes=episodes,
+    )
 
 
 def _episode(i, task, success, selected=None, error=0.05, laps=1.5):
-    return {"episode": i, "task": task, "selected_task": selected or task, "selection_correct": True,
-            "framing": "object", "ticks": 120, "reproduction_error": error, "laps": laps, "success": success}
+    return EpisodeRecord(episode=i, task=task, selected_task=selected or task, selection_correct=True,
+                         framing="object", ticks=120, reproduction_error=error, laps=laps, success=success)
 
 
 def _two_records():
@@ -248,42 +234,42 @@ def test_is_perfect():
     perfect, merged = _two_records()
     assert is_perfect(perfect)
     assert not is_perfect(merged)
-    assert not is_perfect({**perfect, "tasks_found": 3})
+    assert not is_perfect(perfect.model_copy(update={"tasks_found": 3}))
 
 
 def test_summarize_totals_and_rates_over_two_seeds():
     s = summarize(_two_records())
-    assert set(s) == SUMMARY_KEYS
-    assert s["seeds"] == 2
-    assert s["perfect_grouping_seeds"] == 1
-    assert s["mean_ari"] == pytest.approx(0.75)
-    assert s["mean_certain_fraction"] == pytest.approx(0.75)
-    assert s["framing_rate"] == pytest.approx(3 / 4)
-    assert s["speech_relevance_rate"] == pytest.approx(3 / 4)
-    assert s["selection_rate"] == pytest.approx(6 / 8)
-    assert s["reproduction_rate"] == pytest.approx(4 / 8)
-    assert s["framings_correct_in_perfect_seeds"] == pytest.approx(1.0)
-    assert s["speech_relevance_rate_in_perfect_seeds"] == pytest.approx(1.0)
-    assert s["selection_rate_in_perfect_seeds"] == pytest.approx(1.0)
+    assert isinstance(s, Summary)
+    assert s.seeds == 2
+    assert s.perfect_grouping_seeds == 1
+    assert s.mean_ari == pytest.approx(0.75)
+    assert s.mean_certain_fraction == pytest.approx(0.75)
+    assert s.framing_rate == pytest.approx(3 / 4)
+    assert s.speech_relevance_rate == pytest.approx(3 / 4)
+    assert s.selection_rate == pytest.approx(6 / 8)
+    assert s.reproduction_rate == pytest.approx(4 / 8)
+    assert s.framings_correct_in_perfect_seeds == pytest.approx(1.0)
+    assert s.speech_relevance_rate_in_perfect_seeds == pytest.approx(1.0)
+    assert s.selection_rate_in_perfect_seeds == pytest.approx(1.0)
     # a: 3 of 4 episodes succeed, c: 1 of 4.
-    assert s["reproduction_rate_per_task"] == pytest.approx({"a": 0.75, "c": 0.25})
-    assert list(s["reproduction_rate_per_task"]) == ["a", "c"]
+    assert s.reproduction_rate_per_task == pytest.approx({"a": 0.75, "c": 0.25})
+    assert list(s.reproduction_rate_per_task) == ["a", "c"]
 
 
 def test_summarize_without_perfect_seeds_leaves_those_rates_none():
     s = summarize(_two_records()[1:])
-    assert s["perfect_grouping_seeds"] == 0
-    assert s["framings_correct_in_perfect_seeds"] is None
-    assert s["speech_relevance_rate_in_perfect_seeds"] is None
-    assert s["selection_rate_in_perfect_seeds"] is None
-    assert s["selection_rate"] == pytest.approx(0.5)
+    assert s.perfect_grouping_seeds == 0
+    assert s.framings_correct_in_perfect_seeds is None
+    assert s.speech_relevance_rate_in_perfect_seeds is None
+    assert s.selection_rate_in_perfect_seeds is None
+    assert s.selection_rate == pytest.approx(0.5)
 
 
 def test_summarize_rate_without_episodes_is_nan():
     record = _record(0, 1.0, 2, (2, 2), (2, 2), (0, 0), (0, 0), [], error=None)
     s = summarize([record])
-    assert math.isnan(s["selection_rate"]) and math.isnan(s["reproduction_rate"])
-    assert s["reproduction_rate_per_task"] == {}
+    assert math.isnan(s.selection_rate) and math.isnan(s.reproduction_rate)
+    assert s.reproduction_rate_per_task == {}
 
 
 def test_summarize_of_nothing_raises():
@@ -338,7 +324,7 @@ def test_print_episodes_one_line_per_episode():
 
 def test_print_episodes_shows_none_for_a_choice_standing_for_no_task():
     record = _record(0, 1.0, 2, (2, 2), (2, 2), (0, 1), (0, 1), [_episode(0, "a", False)])
-    record["episodes"][0]["selected_task"] = None
+    record.episodes[0].selected_task = None
     out = io.StringIO()
     print_episodes(record, out)
     assert out.getvalue().splitlines()[1].split()[2] == "None"

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from imitlang.evaluation.records import RunRecord, read_json
+
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 
 pytestmark = pytest.mark.integration
@@ -40,16 +42,19 @@ def run(tmp_path_factory, scenario_file):
     return caller / "recordings", "itest", done.returncode, time.monotonic() - started, done.stdout + done.stderr
 
 
+def _record(path: Path) -> RunRecord:
+    """The demonstrator's results file, read as the record it must be."""
+    return read_json(RunRecord, path)
+
+
 def test_run_finds_the_tasks_and_leaves_both_files(run):
     out, run_id, code, seconds, output = run
     assert code == 0, output[-3000:]
-    record = json.loads((out / f"{run_id}.json").read_text())
-    assert record["tasks_found"] == 5 and record["ari"] == 1.0
-    assert {p["role"] for p in record["processes"]} == {"demonstrator", "learner", "robot"}
-    assert len({p["pid"] for p in record["processes"]}) == 3
-    assert len(record["episodes"]) == 5
-    for e in record["episodes"]:
-        assert {"selected_task", "framing", "success"} <= set(e)
+    record = _record(out / f"{run_id}.json")
+    assert record.tasks_found == 5 and record.ari == 1.0
+    assert {p.role for p in record.processes} == {"demonstrator", "learner", "robot"}
+    assert len({p.pid for p in record.processes}) == 3
+    assert len(record.episodes) == 5 and record.episodes_redone == 0
     verify = subprocess.run([RERUN, "rrd", "verify", str(out / f"{run_id}.rrd")], env=ENV, capture_output=True,
                             timeout=60)
     assert verify.returncode == 0, verify.stderr
@@ -71,7 +76,7 @@ def test_recording_holds_every_grouping_step_and_episode(run):
 
     out, run_id, code, _, output = run
     assert code == 0, output[-3000:]
-    record = json.loads((out / f"{run_id}.json").read_text())
+    record = _record(out / f"{run_id}.json")
     rows = collections.Counter()
     steps, ticks = set(), collections.defaultdict(set)
     for chunk in RrdReader(str(out / f"{run_id}.rrd")).stream():
@@ -94,13 +99,21 @@ def test_recording_holds_every_grouping_step_and_episode(run):
     for path in ("/grouping/tension", "/grouping/mass", "/grouping/framing_absolute/demos",
                  "/grouping/framing_object/demos"):
         assert rows[path] >= 51, path
-    for e in record["episodes"]:
-        n = e["episode"]
-        assert ticks[n] == set(range(e["ticks"])), n
+    for e in record.episodes:
+        n = e.episode
+        assert ticks[n] == set(range(e.ticks)), n
         assert rows[f"/episodes/ep_{n:03d}/path"] == 1
         assert rows[f"/episodes/ep_{n:03d}/score"] == 1
-    assert rows["/reproduction/neighbours"] == sum(e["ticks"] for e in record["episodes"])
-    assert rows["/reproduction/selection"] == len(record["episodes"])
+    assert rows["/reproduction/neighbours"] == sum(e.ticks for e in record.episodes)
+    assert rows["/reproduction/selection"] == len(record.episodes)
+
+
+def _same_as(record: RunRecord, reference) -> None:
+    """The distributed run's record is the single-process one, field by field, with each episode run once."""
+    assert record.model_dump(include=set(type(reference).model_fields) - {"episodes"}) == reference.model_dump(
+        exclude={"episodes"})
+    assert [e.model_dump(exclude={"attempts"}) for e in record.episodes] == [e.model_dump() for e in reference.episodes]
+    assert all(e.attempts == 1 for e in record.episodes)
 
 
 def test_distributed_run_matches_run_seed(run, scenario_file):
@@ -111,15 +124,10 @@ def test_distributed_run_matches_run_seed(run, scenario_file):
 
     out, run_id, code, _, output = run
     assert code == 0, output[-3000:]
-    record = json.loads((out / f"{run_id}.json").read_text())
+    record = _record(out / f"{run_id}.json")
     scenario = load_scenario(str(scenario_file))
     reference = run_seed(scenario, SEED, learner_config("default"), OracleHearing(scenario.trigger_words))
-    for key in reference:
-        assert key in record, key
-    for key in ("tasks_found", "ari", "certain_fraction", "tasks", "selection_correct", "reproduction_success"):
-        assert record[key] == reference[key], key
-    assert [e["ticks"] for e in record["episodes"]] == [e["ticks"] for e in reference["episodes"]]
-    assert [e["selected_task"] for e in record["episodes"]] == [e["selected_task"] for e in reference["episodes"]]
+    _same_as(record, reference)
 
 
 def test_with_audio_the_learner_hears_for_itself_and_matches_run_seed(tmp_path, scenario_file):
@@ -137,13 +145,10 @@ def test_with_audio_the_learner_hears_for_itself_and_matches_run_seed(tmp_path, 
     output = done.stdout + done.stderr
     assert done.returncode == 0, output[-3000:]
     assert "learned 3 speech prototypes from 50 environment sounds" in output
-    record = json.loads((tmp_path / "itest-audio.json").read_text())
+    record = _record(tmp_path / "itest-audio.json")
     scenario = load_scenario(str(scenario_file))
     reference = run_seed(scenario, 1, learner_config("default"), make_hearing(scenario, "audio"))
-    for key in ("tasks_found", "ari", "tasks", "selection_correct", "reproduction_success"):
-        assert record[key] == reference[key], key
-    assert [e["selected_task"] for e in record["episodes"]] == [e["selected_task"] for e in reference["episodes"]]
-    assert [e["ticks"] for e in record["episodes"]] == [e["ticks"] for e in reference["episodes"]]
+    _same_as(record, reference)
 
 
 def test_malformed_input_is_reported_and_the_learner_keeps_serving(tmp_path):
@@ -202,19 +207,19 @@ def test_the_recording_read_back_holds_what_the_results_say(run):
 
     out, run_id, code, _, output = run
     assert code == 0, output[-3000:]
-    record = json.loads((out / f"{run_id}.json").read_text())
+    record = _record(out / f"{run_id}.json")
     loaded = load(out / f"{run_id}.rrd")
-    assert loaded.labels.tolist() == record["labels"]
-    assert len(loaded.framings) == record["tasks_found"]
-    for task in record["tasks"]:
-        assert loaded.framings[task["found_task"]] == task["framing"]
-    assert loaded.memberships.shape[0] == 51 and abs(loaded.certainty()[-1] - record["certain_fraction"]) < 1e-3
-    assert [e.episode for e in loaded.episodes] == [e["episode"] for e in record["episodes"]]
-    for got, want in zip(loaded.episodes, record["episodes"]):
-        assert len(got.path) - 1 == want["ticks"]
-        assert got.score["success"] == want["success"] and got.score["selected_task"] == want["selected_task"]
-        assert got.framing == want["framing"]
-        assert sorted(got.neighbours) == list(range(want["ticks"]))
+    assert loaded.labels.tolist() == record.labels
+    assert len(loaded.framings) == record.tasks_found
+    for task in record.tasks:
+        assert loaded.framings[task.found_task] == task.framing
+    assert loaded.memberships.shape[0] == 51 and abs(loaded.certainty()[-1] - record.certain_fraction) < 1e-3
+    assert [e.episode for e in loaded.episodes] == [e.episode for e in record.episodes]
+    for got, want in zip(loaded.episodes, record.episodes):
+        assert len(got.path) - 1 == want.ticks
+        assert got.score["success"] == want.success and got.score["selected_task"] == want.selected_task
+        assert got.framing == want.framing
+        assert sorted(got.neighbours) == list(range(want.ticks))
         assert got.object_position is not None and got.ideal_shape is not None
     assert loaded.speech.shape == (20, 3) and len(loaded.demonstrations) == 20
 
@@ -227,11 +232,11 @@ def test_inspect_and_report_from_the_recording(run, tmp_path):
     done = subprocess.run([sys.executable, "-m", "imitlang", "inspect", str(rrd), "--json", str(summary_json)],
                           env=ENV, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    record = json.loads((out / f"{run_id}.json").read_text())
+    record = _record(out / f"{run_id}.json")
     summary = json.loads(summary_json.read_text())
-    assert summary["tasks_found"] == record["tasks_found"] and summary["labels"] == record["labels"]
-    assert summary["reproduction_success"] == record["reproduction_success"] / record["reproduction_total"]
-    assert f"{record['tasks_found']} tasks found" in done.stdout
+    assert summary["tasks_found"] == record.tasks_found and summary["labels"] == record.labels
+    assert summary["reproduction_success"] == record.reproduction_success / record.reproduction_total
+    assert f"{record.tasks_found} tasks found" in done.stdout
     report = tmp_path / "report"
     done = subprocess.run([sys.executable, "-m", "imitlang", "report", str(rrd), str(rrd), "--out", str(report)],
                           env=ENV, capture_output=True, text=True, timeout=120)
@@ -245,7 +250,7 @@ def test_inspect_and_report_from_the_recording(run, tmp_path):
 def test_an_incremental_run_matches_run_seed_incremental_and_records_each_arrival(tmp_path, scenario_file):
     """imitlang run --incremental: the learner groups the demonstrations as they arrive, in the seed's arrival
     order, with the same result as the single-process incremental experiment; the recording has every arrival."""
-    from imitlang.evaluation.experiment import run_seed
+    from imitlang.evaluation.experiment import arrival_order, run_seed
     from imitlang.evaluation.oracle import OracleHearing
     from imitlang.io.recording import load
     from imitlang.learning.multitask_learner import learner_config
@@ -256,12 +261,13 @@ def test_an_incremental_run_matches_run_seed_incremental_and_records_each_arriva
          "--incremental", "--out", str(tmp_path), "--run-id", "itest-incremental", "--timeout", "240"],
         cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
-    record = json.loads((tmp_path / "itest-incremental.json").read_text())
+    record = _record(tmp_path / "itest-incremental.json")
     scenario = load_scenario(str(scenario_file))
     reference = run_seed(scenario, 2, learner_config("default"), OracleHearing(scenario.trigger_words),
                          incremental=True)
-    for key in ("tasks_found", "ari", "tasks", "selection_correct", "reproduction_success"):
-        assert record[key] == reference[key], key
-    assert [e["ticks"] for e in record["episodes"]] == [e["ticks"] for e in reference["episodes"]]
+    _same_as(record, reference)
     loaded = load(tmp_path / "itest-incremental.rrd")
     assert sorted(loaded.arrivals) == list(range(2, 21))
+    # the recorded demonstrations are in the order they were taught, as the labels are
+    assert loaded.demonstration_ids == [f"demo-{i:03d}" for i in arrival_order(2, 20, incremental=True)]
+    assert loaded.labels.tolist() == record.labels

@@ -1,31 +1,46 @@
-"""The whole experiment of one seed, in one process (``imitlang evaluate``).
+"""The whole experiment of one seed: the demonstrator's side, whichever learner and robot it talks to.
 
 New demonstrations in random order, new initial memberships, grouping, then
 ``reproduction_scenes_per_task`` scenes per task: the learner hears the
-scene's utterance and sees the object, selects a task, and reproduces it
-closed-loop with ILO-GMR on the simulated robot. The distributed run
-(``imitlang run``) makes the same calls across three processes and gives the
-same record.
+scene's utterance and sees the object, selects a task, and the robot
+reproduces it closed-loop with the learner's ILO-GMR policy. The learner and
+the robot are roles (:mod:`imitlang.evaluation.roles`): in this process by
+default (``imitlang evaluate``), or over the bus (``imitlang run``: the
+demonstrator service calls :func:`run_seed` with the services' roles), and
+the record is the same.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+import numpy as np
 
-from imitlang.learning.grouping import GroupingState
-from imitlang.learning.multitask_learner import Learner, LearnerConfig
+from imitlang.learning.multitask_learner import LearnerConfig
 from imitlang.numerics.seeds import SeedStreams, episode_rng
 from imitlang.speech.hearing import Hearing
-from imitlang.world.control import Episode, reproduce
 from imitlang.world.ideal_shape import IdealShape
 from imitlang.world.scenario import Scenario
-from imitlang.world.simulated_robot import SimulatedRobot
 
 from .baselines import grouper
 from .dataset import make_demonstrations, make_scenes
+from .records import SeedRecord
+from .roles import ExperimentObserver, LearnerRole, Lesson, LocalLearner, LocalRobot, RobotRole
 from .scoring import majority_labels, score_episode, seed_record
 
-__all__ = ["run_seed"]
+__all__ = ["run_seed", "arrival_order"]
+
+
+def arrival_order(seed: int, n_demonstrations: int, incremental: bool) -> np.ndarray:
+    """The order the learner takes the demonstrations in: as drawn, or for an incremental run the seed's own.
+
+    Returns
+    -------
+    order : array of int, shape (n_demonstrations,)
+        A permutation drawn from ``episode_rng(seed, "arrival", 0)`` when
+        ``incremental``, the identity otherwise.
+    """
+    if incremental:
+        return episode_rng(seed, "arrival", 0).permutation(n_demonstrations)
+    return np.arange(n_demonstrations)
 
 
 def run_seed(
@@ -33,53 +48,68 @@ def run_seed(
     seed: int,
     config: LearnerConfig,
     hearing: Hearing,
-    observer: Callable[[GroupingState], None] | None = None,
+    observer: ExperimentObserver | None = None,
     method: str = "grouping",
     incremental: bool = False,
-) -> dict:
-    """The whole experiment for one seed; returns its results record (``docs/results.md``).
+    roles: tuple[LearnerRole, RobotRole] | None = None,
+) -> SeedRecord:
+    """The whole experiment for one seed; returns its results record.
 
     Parameters
     ----------
     scenario : Scenario
     seed : int
     config : LearnerConfig
+        The learner to teach (:attr:`imitlang.evaluation.roles.Lesson.config`).
     hearing : Hearing
-    observer : callable, optional
-        Receives every grouping state.
+        What is heard during the demonstrations and the scenes.
+    observer : ExperimentObserver, optional
+        Told of every step (grouping states of the in-process learner, the
+        lesson, the grouping, each scene and its scored episode).
     method : str
-        How the learner groups: the paper's grouping, or a baseline of
-        :mod:`imitlang.evaluation.baselines` (given the scenario's number of tasks).
+        How the in-process learner groups: the paper's grouping, or a
+        baseline of :mod:`imitlang.evaluation.baselines` (given the
+        scenario's number of tasks).
     incremental : bool
         The demonstrations arrive one at a time, in an order drawn for the
-        seed (``episode_rng(seed, "arrival", 0)``), and the learner regroups
-        after each (II-C, incremental grouping); batch by default.
+        seed (:func:`arrival_order`), and the learner regroups after each
+        (II-C, incremental grouping); batch by default.
+    roles : (LearnerRole, RobotRole), optional
+        The learner and the robot to talk to; by default
+        :class:`~imitlang.evaluation.roles.LocalLearner` and
+        :class:`~imitlang.evaluation.roles.LocalRobot` in this process.
     """
+    observer = ExperimentObserver() if observer is None else observer
+    if roles is None:
+        local = LocalLearner(grouper(method, len(scenario.tasks)), observer.grouping_state)
+        roles = local, LocalRobot(local)
+    elif method != "grouping":
+        raise ValueError(f"method {method!r}: only the in-process learner groups with a baseline")
+    learner, robot = roles
+
     streams = SeedStreams.from_seed(seed)
     demos, plan = make_demonstrations(scenario, hearing, streams)
-    if incremental:
-        order = episode_rng(seed, "arrival", 0).permutation(len(demos))
-        demos, plan = [demos[i] for i in order], [plan[i] for i in order]
-    truth = [t.name for t in plan]
-    learner = Learner(config, streams.learner, seed)
-    for d in demos:
-        learner.add_demonstration(d)
-    result = learner.learn(observer, incremental=incremental, grouper=grouper(method, len(scenario.tasks)))
-    found_as = majority_labels(result.labels, truth, result.n_tasks)
+    scenes = make_scenes(scenario, hearing, streams)
+    order = arrival_order(seed, len(demos), incremental)
+    sounds = hearing.demonstration_sounds
+    lesson = Lesson(seed, config, [demos[i] for i in order], None if sounds is None else [sounds[i] for i in order],
+                    len(scenes), incremental)
+    truth = [plan[i].name for i in order]
+    observer.lesson(lesson, truth)
+    found = learner.learn(lesson)
+    observer.grouped(found, truth)
+    found_as = majority_labels(found.labels, truth, found.n_tasks)
 
     episodes = []
-    for scene in make_scenes(scenario, hearing, streams):
-        selection = learner.select(scene.context)
-        stop = IdealShape.in_scene(scene.task, scene.object_position).stop_rule()
-        episode = Episode(SimulatedRobot(scene.hand_start, scene.object_position), scenario.reproduction_ticks, stop)
-        path = reproduce(learner.policy(selection.task, scene.episode), episode)
-        episodes.append(score_episode(scene.episode, scene.task, scene.object_position, found_as[selection.task],
-                                      selection.framing.name, path))
+    for scene in scenes:
+        shape = IdealShape.in_scene(scene.task, scene.object_position)
+        observer.scene(scene, shape)
+        choice = learner.select(scene)
+        reproduction = robot.reproduce(scene, shape.stop_rule(), scenario.reproduction_ticks)
+        record = score_episode(scene.episode, scene.task, scene.object_position, found_as[choice.task],
+                               choice.framing, reproduction.path)
+        observer.episode(scene, choice, reproduction, record)
+        episodes.append(record)
 
-    learned = (
-        [t.framing.name for t in learner.tasks],
-        [t.speech_triggers for t in learner.tasks],
-        [t.speech_relevance for t in learner.tasks],
-    )
-    return seed_record(seed, scenario, truth, result.labels, result.n_tasks, result.certain_fraction(), learned,
-                       episodes)
+    learned = found.framings, found.speech_triggers, found.speech_relevance
+    return seed_record(seed, scenario, truth, found.labels, found.n_tasks, found.certain_fraction, learned, episodes)

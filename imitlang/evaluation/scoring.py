@@ -6,8 +6,9 @@ stands for (:func:`majority_labels`), whether each true task got its framing
 and its speech verdict (:func:`score_tasks`), how each reproduction went
 (:func:`score_episode`, against the scene's
 :class:`~imitlang.world.ideal_shape.IdealShape`), and the per-seed record
-of the results JSON (:func:`seed_record`; keys in ``docs/results.md``), the
-same for ``imitlang evaluate`` and ``imitlang run``.
+of the results JSON (:func:`seed_record`, a
+:class:`~imitlang.evaluation.records.SeedRecord`), the same for ``imitlang
+evaluate`` and ``imitlang run``.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from imitlang.world.ideal_shape import IdealShape
 from imitlang.world.scenario import Scenario, TaskSpec
 
 from .metrics import ReproductionQuality, adjusted_rand_index, reproduction_quality
+from .records import EpisodeRecord, SeedRecord, TaskRecord
 
 __all__ = ["shape_quality", "majority_labels", "score_tasks", "score_episode", "seed_record"]
 
@@ -43,7 +45,7 @@ def score_tasks(
     framings: list[str],
     speech_triggers: list[bool],
     speech_relevance: list[float],
-) -> tuple[list[dict], int, int]:
+) -> tuple[list[TaskRecord], int, int]:
     """Framing and speech verdict of each true task.
 
     Each true task is judged on the found task holding most of its
@@ -61,7 +63,7 @@ def score_tasks(
 
     Returns
     -------
-    records : list of dict
+    records : list of TaskRecord
         One per true task.
     framings_correct, speech_relevance_correct : int
     """
@@ -74,21 +76,21 @@ def score_tasks(
         speech_ok = speech_triggers[found] == (task.trigger_word is not None)
         framings_correct += framing_ok
         speech_correct += speech_ok
-        records.append({
-            "task": task.name,
-            "found_task": found,
-            "framing": framings[found],
-            "framing_correct": framing_ok,
-            "speech_relevance": round(float(speech_relevance[found]), 4),
-            "speech_triggers": bool(speech_triggers[found]),
-            "speech_relevance_correct": speech_ok,
-        })
+        records.append(TaskRecord(
+            task=task.name,
+            found_task=found,
+            framing=framings[found],
+            framing_correct=framing_ok,
+            speech_relevance=round(float(speech_relevance[found]), 4),
+            speech_triggers=bool(speech_triggers[found]),
+            speech_relevance_correct=speech_ok,
+        ))
     return records, framings_correct, speech_correct
 
 
 def score_episode(episode: int, task: TaskSpec, object_position: np.ndarray, selected_task: str | None,
-                  framing: str, path: np.ndarray) -> dict:
-    """The results record of one reproduction scene (keys in ``docs/results.md``).
+                  framing: str, path: np.ndarray) -> EpisodeRecord:
+    """The results record of one reproduction scene.
 
     Parameters
     ----------
@@ -103,17 +105,17 @@ def score_episode(episode: int, task: TaskSpec, object_position: np.ndarray, sel
     path : array, shape (ticks + 1, 2)
     """
     quality = shape_quality(IdealShape.in_scene(task, object_position), path)
-    return {
-        "episode": episode,
-        "task": task.name,
-        "selected_task": selected_task,
-        "selection_correct": selected_task == task.name,
-        "framing": framing,
-        "ticks": len(path) - 1,
-        "reproduction_error": quality.error,
-        "laps": round(quality.laps, 3),
-        "success": quality.success,
-    }
+    return EpisodeRecord(
+        episode=episode,
+        task=task.name,
+        selected_task=selected_task,
+        selection_correct=selected_task == task.name,
+        framing=framing,
+        ticks=len(path) - 1,
+        reproduction_error=quality.error,
+        laps=round(quality.laps, 3),
+        success=quality.success,
+    )
 
 
 def seed_record(
@@ -124,29 +126,29 @@ def seed_record(
     n_tasks: int,
     certain_fraction: float,
     learned: tuple[list[str], list[bool], list[float]],
-    episodes: list[dict],
-) -> dict:
+    episodes: list[EpisodeRecord],
+) -> SeedRecord:
     """The per-seed results record shared by ``evaluate`` and ``run``.
 
     ``learned`` is, per found task, its framing name, its speech-trigger
     verdict and its speech relevance.
     """
     task_records, framings_correct, speech_correct = score_tasks(scenario, truth, labels, *learned)
-    errors = [e["reproduction_error"] for e in episodes]
-    return {
-        "seed": seed,
-        "tasks_found": n_tasks,
-        "ari": adjusted_rand_index(truth, labels),
-        "certain_fraction": certain_fraction,
-        "framings_correct": framings_correct,
-        "framings_total": len(scenario.tasks),
-        "speech_relevance_correct": speech_correct,
-        "speech_relevance_total": len(scenario.tasks),
-        "selection_correct": sum(e["selection_correct"] for e in episodes),
-        "selection_total": len(episodes),
-        "reproduction_success": sum(e["success"] for e in episodes),
-        "reproduction_total": len(episodes),
-        "reproduction_error_median": float(np.median(errors)) if errors else None,
-        "tasks": task_records,
-        "episodes": episodes,
-    }
+    errors = [e.reproduction_error for e in episodes]
+    return SeedRecord(
+        seed=seed,
+        tasks_found=n_tasks,
+        ari=adjusted_rand_index(truth, labels),
+        certain_fraction=certain_fraction,
+        framings_correct=framings_correct,
+        framings_total=len(scenario.tasks),
+        speech_relevance_correct=speech_correct,
+        speech_relevance_total=len(scenario.tasks),
+        selection_correct=sum(e.selection_correct for e in episodes),
+        selection_total=len(episodes),
+        reproduction_success=sum(e.success for e in episodes),
+        reproduction_total=len(episodes),
+        reproduction_error_median=float(np.median(errors)) if errors else None,
+        tasks=task_records,
+        episodes=episodes,
+    )

@@ -29,6 +29,7 @@ from imitlang.learning.multitask_learner import learner_config
 from imitlang.world.random_scenario import random_scenario
 
 from .experiment import run_seed
+from .records import SeedRecord
 from .setup import make_hearing
 
 __all__ = ["Run", "grid", "run_one", "sweep", "read_rows", "rates", "plot", "COLUMNS"]
@@ -83,9 +84,9 @@ def run_one(run: Run) -> dict:
     record = run_seed(scenario, run.seed, learner_config(run.variant), make_hearing(scenario, run.speech),
                       method=run.method)
     row = {**dict(zip(_KEY, run.key)), "scenario": scenario.name,
-           "perfect": int(record["ari"] == 1.0 and record["tasks_found"] == len(scenario.tasks)),
+           "perfect": int(record.ari == 1.0 and record.tasks_found == len(scenario.tasks)),
            "seconds": round(time.perf_counter() - started, 2)}
-    row.update({k: record[k] for k in COLUMNS if k in record and k not in _KEY})
+    row.update({k: getattr(record, k) for k in COLUMNS if k in SeedRecord.model_fields and k not in _KEY})
     return row
 
 
