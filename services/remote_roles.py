@@ -131,7 +131,7 @@ def lesson_messages(lesson: Lesson, hearing: Hearing
     environment = hearing.environment_sounds
     sounds = [SoundMessage(id=f"env-{i:03d}", index=i, sample_rate=int(sound.sample_rate),
                            samples=np.asarray(sound.wave, float).tolist()) for i, sound in enumerate(environment)]
-    heard = lesson.sounds or [None] * len(lesson.demonstrations)
+    heard = lesson.utterances or [None] * len(lesson.demonstrations)
     demos = [DemonstrationMessage.from_arrays(d.id, k, d.positions, d.object_position, **_heard(sound, d.speech))
              for k, (d, sound) in enumerate(zip(lesson.demonstrations, heard))]
     setup = ExperimentSetup(seed=lesson.seed, variant=lesson.config.name, n_demonstrations=len(demos),

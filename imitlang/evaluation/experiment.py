@@ -91,8 +91,8 @@ def run_seed(
     demos, plan = make_demonstrations(scenario, hearing, streams)
     scenes = make_scenes(scenario, hearing, streams)
     order = arrival_order(seed, len(demos), incremental)
-    sounds = hearing.demonstration_sounds
-    lesson = Lesson(seed, config, [demos[i] for i in order], None if sounds is None else [sounds[i] for i in order],
+    heard = hearing.demonstration_sounds
+    lesson = Lesson(seed, config, [demos[i] for i in order], None if heard is None else [heard[i] for i in order],
                     len(scenes), incremental)
     truth = [plan[i].name for i in order]
     observer.lesson(lesson, truth)

@@ -52,7 +52,7 @@ class Lesson:
         Which learner to be.
     demonstrations : list of Demonstration
         In the order the learner takes them (their index order).
-    sounds : list of Sound, or None
+    utterances : list of Sound, or None
         The utterance heard during each demonstration, in the same order;
         None when the speech vectors are given (the oracle ablation).
     n_scenes : int
@@ -64,7 +64,7 @@ class Lesson:
     seed: int
     config: LearnerConfig
     demonstrations: list[Demonstration]
-    sounds: list | None
+    utterances: list | None
     n_scenes: int
     incremental: bool = False
 
