@@ -24,6 +24,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
@@ -32,15 +33,13 @@ from imitlang.evaluation.metrics import adjusted_rand_index
 from imitlang.evaluation.options import parse_seeds
 from imitlang.evaluation.oracle import OracleHearing
 from imitlang.learning.grouping import (
-    few_tasks_update,
     floor_and_normalize,
     framing_preference,
-    framing_update,
     group,
+    grouping_step,
     initial_memberships,
     join_fragments,
     policy_differences,
-    policy_update,
     tasks_of,
 )
 from imitlang.learning.multitask_learner import learner_config
@@ -50,15 +49,17 @@ from imitlang.world.scenario import load_scenario
 
 def group_floor_after_mix(demos, config, rng):
     """The grouping with the floor applied once per step, after the mix (rows still renormalised;
-    fragments joined when the config asks for it)."""
+    fragments joined when the config asks for it).
+
+    Each step is the library's :func:`grouping_step` with no floor (so every update, and the framing
+    exponent, is the library's), then the floor once."""
     diff = policy_differences(demos, config.framings, config.velocity_weight, config.compare_points)
     preference = framing_preference(diff, config.preference)
+    no_floor = dataclasses.replace(config, floor=0.0)
     m = initial_memberships(len(demos), len(demos), config.floor, rng)
     for _ in range(config.steps):
-        m_mod, _ = policy_update(m, diff.min(axis=2), 0.0)
-        m_mod = framing_update(m_mod, m, preference, config.push, 0.0, config.framing_strength)
-        m_mod = few_tasks_update(m_mod, 0.0)
-        m = floor_and_normalize(config.mix * m + (1 - config.mix) * m_mod, config.floor)
+        m, _ = grouping_step(m, diff, preference, no_floor)
+        m = floor_and_normalize(m, config.floor)
     columns, labels = tasks_of(m)
     if config.join_fragments:
         columns, labels = join_fragments(m, diff, columns, labels)
