@@ -3,8 +3,7 @@
 What it measures
 ----------------
 For each seed it builds the learner's environment exactly as an experiment
-does (``SeedStreams.from_seed(seed)`` of ``imitlang.numerics.seeds``, formerly
-``imitlang.evaluation.experiment``: the 50 environment
+does (``SeedStreams.from_seed(seed)`` of ``imitlang.numerics.seeds``: the 50 environment
 sounds drawn by ``source.environment_sample(50, trigger_words, streams.speech)``
 on a fresh source, the first use of the speech stream in an experiment),
 computes the distance matrix ``SpeechEncoder.fit`` clusters (``dc``: with the
@@ -46,49 +45,40 @@ non-empty clusters (the encoder needs a medoid per cluster).
 
 How to run
 ----------
-One process, one BLAS / numba thread (set here unless already set)::
+One process::
 
-    RERUN_ANALYTICS=off .venv/bin/python tools/cluster_purity.py --source synthesizer --seeds 0-39
-    RERUN_ANALYTICS=off .venv/bin/python tools/cluster_purity.py --source fsdd --seeds 0-39
-    RERUN_ANALYTICS=off .venv/bin/python tools/cluster_purity.py --source fsdd-heldout --seeds 0-39
+    python tools/cluster_purity.py --source synthesizer --seeds 0-39
+    python tools/cluster_purity.py --source fsdd --seeds 0-39
+    python tools/cluster_purity.py --source fsdd-heldout --seeds 0-39
 
 ``--source`` may be given several times (or ``all``); ``--seeds`` takes
 ranges and lists (``0-39``, ``0,3,7-9``); ``--fsdd`` the recordings
-directory (default /work/shared/data/fsdd/recordings); ``--cache DIR``
+directory (default ``../shared/data/fsdd/recordings`` beside the repository); ``--cache DIR``
 keeps each seed's distance matrix and words (``.npz``) so that a rerun skips
 the synthesis and DTW; ``--per-seed`` prints every seed's purities.
 """
 
-import os
+import argparse
+import sys
+import time
+import warnings
+from collections import Counter
+from pathlib import Path
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-os.environ.setdefault("RERUN_ANALYTICS", "off")
+import numpy as np
+from sklearn.cluster import spectral_clustering
+from sklearn.metrics import adjusted_rand_score
 
-import argparse  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-import warnings  # noqa: E402
-from collections import Counter  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from imitlang.speech import prototypes as _prototypes  # noqa: E402
-from imitlang.speech.dtw import pairwise_dtw  # noqa: E402
-
-try:  # the package is being restructured: make_source moved from speech.pipeline to speech.sources
-    from imitlang.speech.sources import make_source  # noqa: E402
-except ImportError:
-    from imitlang.speech.pipeline import make_source  # noqa: E402
-from imitlang.numerics.clustering import spectral_clusters
-from imitlang.speech.prototypes import SpeechEncoder  # noqa: E402
+from imitlang.evaluation.options import parse_seeds
+from imitlang.numerics.clustering import _kmeans_rows, spectral_clusters
+from imitlang.numerics.seeds import SeedStreams
+from imitlang.speech.dtw import pairwise_dtw
+from imitlang.speech.prototypes import SpeechEncoder
+from imitlang.speech.sources import make_source
 
 K = 3
 N_ENVIRONMENT = 50
-FSDD = "/work/shared/data/fsdd/recordings"
+FSDD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "fsdd" / "recordings"
 ASSIGN_LABELS = ("kmeans", "discretize", "cluster_qr")
 
 SOURCES = {
@@ -102,28 +92,9 @@ SOURCES = {
 
 
 def seed_streams(seed):
-    """The experiment's independent streams of one seed (speech, prototypes)."""
-    for module in ("imitlang.numerics.seeds", "imitlang.evaluation.experiment"):
-        try:
-            streams = __import__(module, fromlist=["SeedStreams"]).SeedStreams.from_seed(seed)
-            return streams.speech, streams.prototypes
-        except Exception:  # noqa: BLE001 - moved or mid-restructure: try the next, then rebuild it
-            continue
-    # the same construction as SeedStreams.from_seed: (demonstrations, speech, learner, scenes, prototypes)
-    gens = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(5)]
-    return gens[1], gens[4]
-
-
-def parse_seeds(text):
-    seeds = []
-    for part in text.split(","):
-        part = part.strip()
-        if "-" in part:
-            a, b = part.split("-")
-            seeds += list(range(int(a), int(b) + 1))
-        elif part:
-            seeds.append(int(part))
-    return seeds
+    """The experiment's speech and prototype streams of one seed (:class:`SeedStreams`)."""
+    streams = SeedStreams.from_seed(seed)
+    return streams.speech, streams.prototypes
 
 
 def clustering_distances(encoder, sounds):
@@ -147,7 +118,7 @@ def environment(name, seed, fsdd, cache):
     spec = SOURCES[name]
     options = dict(spec["options"])
     if spec["kind"] == "directory":
-        options["path"] = fsdd
+        options["path"] = str(fsdd)
     source = make_source(spec["kind"], **options)
     encoder = SpeechEncoder(k=K, **dict(getattr(source, "encoder_options", {})))
     path = None if cache is None else Path(cache) / f"{name}-{seed}.npz"
@@ -182,14 +153,11 @@ def affinity_check(affinity, labels, k, rng, n_restarts):
     """True when the project's embedding of ``affinity``, clustered by the project's k-means with a
     generator in the state ``spectral_clusters`` got, gives the partition ``labels`` (up to the
     cluster numbering, which ``spectral_clusters`` orders by medoid)."""
-    kmeans_rows = getattr(_prototypes, "_kmeans_rows", None)
-    if kmeans_rows is None:
-        return None
     degree = np.maximum(affinity.sum(axis=1), 1e-300)
     _, vectors = np.linalg.eigh(affinity / np.sqrt(np.outer(degree, degree)))
     u = vectors[:, -k:]
     u = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-    raw = kmeans_rows(u, k, rng, n_restarts)
+    raw = _kmeans_rows(u, k, rng, n_restarts)
     pairs = set(zip(raw.tolist(), np.asarray(labels).tolist()))
     return len(pairs) == len(set(raw.tolist())) == len(set(np.asarray(labels).tolist()))
 
@@ -208,8 +176,6 @@ def purity(labels, classes):
 
 
 def sklearn_labels(affinity, k, assign_labels, random_state):
-    from sklearn.cluster import spectral_clustering
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "Graph is not fully connected" on a split kNN graph
         return spectral_clustering(affinity, n_clusters=k, assign_labels=assign_labels,
@@ -217,8 +183,6 @@ def sklearn_labels(affinity, k, assign_labels, random_state):
 
 
 def run_seed(name, seed, fsdd, cache):
-    from sklearn.metrics import adjusted_rand_score
-
     dc, words, encoder = environment(name, seed, fsdd, cache)
     triggers = set(SOURCES[name]["words"])
     trigger_classes = [w if w in triggers else None for w in words]

@@ -2,19 +2,24 @@
 
 Faster than ``imitlang sweep`` (no closed-loop reproduction), for finding where the learner goes wrong: per
 cell (tasks, demonstrations per task, noise) the perfect groupings and the wrong framings, speech verdicts and
-selections, and a JSON file of every wrong one. Environment variables override the default variant for an
-experiment: ``EVIDENCE_CHANNELS`` (the region prior's, comma-separated, empty for none), ``SPEECH`` (oracle or
-audio). Tasks 0 means paper2010 itself.
+selections, and a JSON file of every set's outcome. ``--evidence-channels`` replaces the region prior's
+(comma-separated; empty for none: the set scales of ``RegionPrior.channel_variance_scales``); ``--speech`` is
+oracle (the default) or audio. Tasks 0 means paper2010 itself. Seeds ``FIRST`` to ``STOP - 1``; two worker
+processes.
 
 Run::
 
     python tools/learner_diagnosis.py 3,5,8 4,8 0.5,1,2 0 5 default out.json
-    EVIDENCE_CHANNELS= python tools/learner_diagnosis.py 3,5,8 4,8 0.5,1,2 0 5 default out.json
+    python tools/learner_diagnosis.py 3,5,8 4,8 0.5,1,2 0 5 default out.json --evidence-channels ''
 """
+
+from __future__ import annotations
+
+import argparse
 import collections
+import dataclasses
 import itertools
 import json
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -22,75 +27,97 @@ import numpy as np
 
 from imitlang.evaluation.dataset import make_demonstrations, make_scenes
 from imitlang.evaluation.metrics import adjusted_rand_index
-from imitlang.evaluation.setup import make_hearing
 from imitlang.evaluation.scoring import majority_labels
+from imitlang.evaluation.setup import make_hearing
 from imitlang.evaluation.sweep import Run
 from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.numerics.seeds import SeedStreams
+from imitlang.world.scenario import load_scenario
 
 
-def one(args):
-    T, D, noise, seed, variant = args
-    import os
-    speech = os.environ.get("SPEECH", "oracle")
-    if T == 0:
-        from imitlang.world.scenario import load_scenario
-        sc = load_scenario("paper2010")
+def one(job):
+    """Learn one set and score its framings, speech verdicts and selections."""
+    n_tasks, per_task, noise, seed, variant, speech, evidence_channels = job
+    if n_tasks == 0:
+        scenario = load_scenario("paper2010")
     else:
-        sc = Run(T, D, noise, variant, speech, seed).scenario()
-    h = make_hearing(sc, speech)
-    st = SeedStreams.from_seed(seed)
-    demos, plan = make_demonstrations(sc, h, st)
+        scenario = Run(n_tasks, per_task, noise, variant, speech, seed).scenario()
+    hearing = make_hearing(scenario, speech)
+    streams = SeedStreams.from_seed(seed)
+    demos, plan = make_demonstrations(scenario, hearing, streams)
     truth = [t.name for t in plan]
-    import dataclasses
-    import os
-    cfg = learner_config(variant)
-    ev = os.environ.get("EVIDENCE_CHANNELS")
-    if ev is not None:
-        cfg = dataclasses.replace(cfg, region_prior=dataclasses.replace(cfg.region_prior, evidence_channels=tuple(c for c in ev.split(",") if c)))
-    L = Learner(cfg, st.learner)
-    for d in demos: L.add_demonstration(d)
-    res = L.learn()
-    ari = adjusted_rand_index(truth, res.labels)
-    found = majority_labels(res.labels, truth, res.n_tasks)
-    kinds = {t.name: ("word" if t.trigger_word else "hand" if t.hand_start else "object") for t in sc.tasks}
-    T = len(sc.tasks)
-    out = {"T": T, "D": D, "noise": noise, "seed": seed, "ari": ari, "n": res.n_tasks, "perfect": ari == 1 and res.n_tasks == T,
+    config = learner_config(variant)
+    if evidence_channels is not None:
+        prior = dataclasses.replace(config.region_prior, evidence_channels=evidence_channels)
+        config = dataclasses.replace(config, region_prior=prior)
+    learner = Learner(config, streams.learner)
+    for demo in demos:
+        learner.add_demonstration(demo)
+    result = learner.learn()
+    ari = adjusted_rand_index(truth, result.labels)
+    found = majority_labels(result.labels, truth, result.n_tasks)
+    kinds = {t.name: ("word" if t.trigger_word else "hand" if t.hand_start else "object") for t in scenario.tasks}
+    out = {"T": len(scenario.tasks), "D": per_task, "noise": noise, "seed": seed, "ari": ari, "n": result.n_tasks,
+           "perfect": ari == 1 and result.n_tasks == len(scenario.tasks),
            "framing_bad": [], "verdict_bad": [], "sel_bad": [], "groups": []}
     if not out["perfect"]:
-        for k in range(res.n_tasks):
-            out["groups"].append(sorted(collections.Counter(truth[i] for i in np.flatnonzero(res.labels == k)).items()))
-    for t in sc.tasks:
-        members = [int(res.labels[i]) for i, n in enumerate(truth) if n == t.name]
-        f = max(set(members), key=members.count)
-        if L.tasks[f].framing.name != t.frame: out["framing_bad"].append((t.name, t.shape, t.frame, t.open))
-        if L.tasks[f].speech_triggers != (t.trigger_word is not None):
-            out["verdict_bad"].append((t.name, kinds[t.name], round(L.tasks[f].speech_relevance, 2)))
+        for k in range(result.n_tasks):
+            members = np.flatnonzero(result.labels == k)
+            out["groups"].append(sorted(collections.Counter(truth[i] for i in members).items()))
+    for task in scenario.tasks:
+        members = [int(result.labels[i]) for i, name in enumerate(truth) if name == task.name]
+        learned = learner.tasks[max(set(members), key=members.count)]
+        if learned.framing.name != task.frame:
+            out["framing_bad"].append((task.name, task.shape, task.frame, task.open))
+        if learned.speech_triggers != (task.trigger_word is not None):
+            out["verdict_bad"].append((task.name, kinds[task.name], round(learned.speech_relevance, 2)))
     out["scenes"] = 0
-    for scene in make_scenes(sc, h, st):
+    for scene in make_scenes(scenario, hearing, streams):
         out["scenes"] += 1
-        s = L.select(scene.context)
-        if found[s.task] != scene.task.name:
-            out["sel_bad"].append((scene.task.name, kinds[scene.task.name], found[s.task], kinds.get(found[s.task])))
+        selected = found[learner.select(scene.context).task]
+        if selected != scene.task.name:
+            out["sel_bad"].append((scene.task.name, kinds[scene.task.name], selected, kinds.get(selected)))
     return out
 
-if __name__ == "__main__":
-    Ts = [int(x) for x in sys.argv[1].split(",")]; Ds = [int(x) for x in sys.argv[2].split(",")]
-    Ns = [float(x) for x in sys.argv[3].split(",")]; seeds = range(int(sys.argv[4]), int(sys.argv[5]))
-    variant = sys.argv[6] if len(sys.argv) > 6 else "default"
-    jobs = list(itertools.product(Ts, Ds, Ns, seeds, [variant]))
-    t0 = time.time()
+
+def numbers(kind):
+    return lambda text: [kind(x) for x in text.split(",")]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("tasks", type=numbers(int), help="numbers of tasks, e.g. 3,5,8 (0: paper2010)")
+    parser.add_argument("demos", type=numbers(int), help="demonstrations per task, e.g. 4,8")
+    parser.add_argument("noise", type=numbers(float), help="noise levels, e.g. 0.5,1,2")
+    parser.add_argument("first_seed", type=int)
+    parser.add_argument("stop_seed", type=int, help="one past the last seed")
+    parser.add_argument("variant", nargs="?", default="default")
+    parser.add_argument("out", nargs="?", default="learner_diagnosis.json", help="the JSON of every set")
+    parser.add_argument("--evidence-channels", type=lambda s: tuple(c for c in s.split(",") if c), default=None)
+    parser.add_argument("--speech", choices=["oracle", "audio"], default="oracle")
+    args = parser.parse_args()
+    jobs = [(*cell, args.variant, args.speech, args.evidence_channels)
+            for cell in itertools.product(args.tasks, args.demos, args.noise, range(args.first_seed, args.stop_seed))]
+    start = time.time()
     with ProcessPoolExecutor(2) as pool:
         results = list(pool.map(one, jobs))
-    n = len(results)
-    perfect = sum(r["perfect"] for r in results)
-    tasks = sum(r["T"] for r in results)
-    fb = sum(len(r["framing_bad"]) for r in results); vb = sum(len(r["verdict_bad"]) for r in results)
-    scenes = sum(r["scenes"] for r in results); sb = sum(len(r["sel_bad"]) for r in results)
-    print(f"{n} sets in {time.time()-t0:.0f}s: perfect {perfect}/{n}; framing wrong {fb}/{tasks}; verdict wrong {vb}/{tasks}; selection wrong {sb}/{scenes}")
+
+    def wrong(rs, key):
+        return sum(len(r[key]) for r in rs)
+
+    print(f"{len(results)} sets in {time.time() - start:.0f} s: perfect {sum(r['perfect'] for r in results)}"
+          f"/{len(results)}; framing wrong {wrong(results, 'framing_bad')}/{sum(r['T'] for r in results)}; "
+          f"verdict wrong {wrong(results, 'verdict_bad')}/{sum(r['T'] for r in results)}; "
+          f"selection wrong {wrong(results, 'sel_bad')}/{sum(r['scenes'] for r in results)}")
     cells = collections.defaultdict(list)
-    for r in results: cells[(r["T"], r["D"], r["noise"])].append(r)
-    for c, rs in sorted(cells.items()):
-        print(c, "perfect", sum(r["perfect"] for r in rs), "/", len(rs), "framing bad", sum(len(r["framing_bad"]) for r in rs),
-              "verdict bad", sum(len(r["verdict_bad"]) for r in rs), "sel bad", sum(len(r["sel_bad"]) for r in rs))
-    json.dump(results, open(sys.argv[7] if len(sys.argv) > 7 else "/tmp/diag.json", "w"), default=str)
+    for r in results:
+        cells[(r["T"], r["D"], r["noise"])].append(r)
+    for cell, rs in sorted(cells.items()):
+        print(cell, "perfect", sum(r["perfect"] for r in rs), "/", len(rs), "framing bad", wrong(rs, "framing_bad"),
+              "verdict bad", wrong(rs, "verdict_bad"), "sel bad", wrong(rs, "sel_bad"))
+    with open(args.out, "w") as f:
+        json.dump(results, f, default=str)
+
+
+if __name__ == "__main__":
+    main()

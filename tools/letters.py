@@ -20,14 +20,15 @@ import json
 from pathlib import Path
 
 import numpy as np
+from scipy.io import loadmat
+
+from imitlang.cli import main as imitlang
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "letters"
 
 
 def load_letter(data: Path, letter: str) -> list[np.ndarray]:
     """Every take of one letter, each shape (200, 2)."""
-    from scipy.io import loadmat
-
     demos = loadmat(str(data / f"{letter}.mat"))["demos"]
     return [np.asarray(demos[0, i][0, 0]["pos"], dtype=float).T for i in range(demos.shape[1])]
 
@@ -46,8 +47,6 @@ def write_choice(data: Path, letters: list[str], takes: int, rng: np.random.Gene
 
 
 def main() -> None:
-    from imitlang.cli import main as imitlang
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DATA)
     parser.add_argument("--letters", type=int, default=5)

@@ -8,7 +8,8 @@ cell into ``--out`` and skipping cells already there. Prints a table per cell an
 
 Run::
 
-    python tools/speech_grid.py --speech-dir ../shared/data/fsdd/recordings --seeds 0-9 --mode evaluate --out runs/speakers
+    python tools/speech_grid.py --speech-dir ../shared/data/fsdd/recordings --seeds 0-9 --mode evaluate \
+        --out runs/speakers
 """
 
 from __future__ import annotations
@@ -18,13 +19,13 @@ import itertools
 import json
 from pathlib import Path
 
+from imitlang.cli import main as imitlang
+from imitlang.speech.sources import WavDirectorySource
+
 TRIPLES = ("1,5,9", "2,6,8", "0,3,7", "4,7,9", "3,5,6")
 
 
 def main() -> None:
-    from imitlang.cli import main as imitlang
-    from imitlang.speech.sources import WavDirectorySource
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speech-dir", required=True)
     parser.add_argument("--seeds", default="0-9")
@@ -54,10 +55,11 @@ def main() -> None:
     print(f"\n| speakers | words | {a} | {b} |\n|---|---|---|---|")
     for pair, words, x, _, y, _ in rows:
         print(f"| {'+'.join(pair)} | {words} | {x:.1%} | {y:.1%} |")
-    pooled_x = sum(x * n for _, _, x, n, _, _ in rows) / sum(n for *_, n, _, _ in [(r[0], r[1], r[2], r[3], r[4], r[5]) for r in rows])
+    pooled_x = sum(x * n for _, _, x, n, _, _ in rows) / sum(n for _, _, _, n, _, _ in rows)
     pooled_y = sum(y * n for *_, y, n in rows) / sum(n for *_, n in rows)
     worst = min(rows, key=lambda r: r[2])
-    print(f"\npooled: {a} {pooled_x:.1%}, {b} {pooled_y:.1%}; worst cell {'+'.join(worst[0])} {worst[1]}: {worst[2]:.1%}")
+    print(f"\npooled: {a} {pooled_x:.1%}, {b} {pooled_y:.1%}; "
+          f"worst cell {'+'.join(worst[0])} {worst[1]}: {worst[2]:.1%}")
 
 
 if __name__ == "__main__":

@@ -10,8 +10,8 @@ each word. Prints the time of every request and the tasks the learner found
 
 Run::
 
-    imitlang teach --port 0 --url-file /tmp/teach.url &
-    python tools/teach_api.py /tmp/teach.url [--per-task 3]
+    imitlang teach --port 0 --url-file teach.url &
+    python tools/teach_api.py teach.url [--per-task 3]
 """
 
 from __future__ import annotations
