@@ -2,15 +2,22 @@
 
 Faster than ``imitlang sweep`` (no closed-loop reproduction), for finding where the learner goes wrong: per
 cell (tasks, demonstrations per task, noise) the perfect groupings and the wrong framings, speech verdicts and
-selections, and a JSON file of every set's outcome. ``--evidence-channels`` replaces the region prior's
+selections, and a JSON file of every set's outcome. ``--override`` replaces fields of the variant's
+LearnerConfig (a JSON object; ``grouping`` and ``region_prior`` take objects of their own fields, framings by
+name, e.g. ``'{"regions": "separate", "speech_background": false}'`` or
+``'{"grouping": {"framings": ["absolute", "object", "both"]}}'``); ``--evidence-channels`` replaces the region prior's
 (comma-separated; empty for none: the set scales of ``RegionPrior.channel_variance_scales``); ``--speech`` is
-oracle (the default) or audio. Tasks 0 means paper2010 itself. Seeds ``FIRST`` to ``STOP - 1``; two worker
-processes.
+oracle (the default) or audio (the synthesizer, or the recordings of ``--speech-dir`` with ``--trigger-words``
+and ``--prototype-speakers`` as for ``imitlang evaluate``; each variant with its own hearing). Tasks 0 means
+paper2010 itself. Seeds ``FIRST`` to ``STOP - 1``; two worker processes.
 
 Run::
 
     python tools/learner_diagnosis.py 3,5,8 4,8 0.5,1,2 0 5 default out.json
     python tools/learner_diagnosis.py 3,5,8 4,8 0.5,1,2 0 5 default out.json --evidence-channels ''
+    python tools/learner_diagnosis.py 0 4 1 0 40 default out.json --override '{"speech_background": false}'
+    python tools/learner_diagnosis.py 0 4 1 0 60 default out.json --speech audio \
+        --speech-dir ../shared/data/fsdd/recordings --trigger-words 1,5,9
 """
 
 from __future__ import annotations
@@ -30,27 +37,44 @@ from imitlang.evaluation.metrics import adjusted_rand_index
 from imitlang.evaluation.scoring import majority_labels
 from imitlang.evaluation.setup import make_hearing
 from imitlang.evaluation.sweep import Run
+from imitlang.learning.framing import framings_by_name
 from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.world.scenario import load_scenario
 
 
+def learner_configuration(variant, overrides, evidence_channels):
+    """The variant's LearnerConfig with the overrides (nested for ``grouping`` and ``region_prior``)."""
+    config = learner_config(variant)
+    overrides = dict(overrides)
+    for nested in ("grouping", "region_prior"):
+        if nested in overrides:
+            fields = dict(overrides[nested])
+            if "framings" in fields:
+                fields["framings"] = framings_by_name(fields["framings"])
+            overrides[nested] = dataclasses.replace(getattr(config, nested), **fields)
+    if evidence_channels is not None:
+        prior = overrides.get("region_prior", config.region_prior)
+        overrides["region_prior"] = dataclasses.replace(prior, evidence_channels=evidence_channels)
+    return dataclasses.replace(config, **overrides)
+
+
 def one(job):
     """Learn one set and score its framings, speech verdicts and selections."""
-    n_tasks, per_task, noise, seed, variant, speech, evidence_channels = job
+    n_tasks, per_task, noise, seed, variant, (speech, speech_dir, words, prototype_speakers), overrides, \
+        evidence_channels = job
     if n_tasks == 0:
         scenario = load_scenario("paper2010")
     else:
         scenario = Run(n_tasks, per_task, noise, variant, speech, seed).scenario()
-    hearing = make_hearing(scenario, speech)
+    if words:
+        scenario = scenario.with_trigger_words(words)
+    hearing = make_hearing(scenario, speech, speech_dir, prototype_speakers,
+                           printed=learner_config(variant).hearing == "printed")
     streams = SeedStreams.from_seed(seed)
     demos, plan = make_demonstrations(scenario, hearing, streams)
     truth = [t.name for t in plan]
-    config = learner_config(variant)
-    if evidence_channels is not None:
-        prior = dataclasses.replace(config.region_prior, evidence_channels=evidence_channels)
-        config = dataclasses.replace(config, region_prior=prior)
-    learner = Learner(config, streams.learner)
+    learner = Learner(learner_configuration(variant, overrides, evidence_channels), streams.learner)
     for demo in demos:
         learner.add_demonstration(demo)
     result = learner.learn()
@@ -95,8 +119,17 @@ def main() -> None:
     parser.add_argument("out", nargs="?", default="learner_diagnosis.json", help="the JSON of every set")
     parser.add_argument("--evidence-channels", type=lambda s: tuple(c for c in s.split(",") if c), default=None)
     parser.add_argument("--speech", choices=["oracle", "audio"], default="oracle")
+    parser.add_argument("--speech-dir", help="with --speech audio: the recordings, as for imitlang evaluate")
+    parser.add_argument("--trigger-words", type=lambda s: s.split(","), help="comma-separated, for paper2010")
+    parser.add_argument("--prototype-speakers", type=lambda s: s.split(","))
+    parser.add_argument("--override", type=json.loads, default={}, help="JSON object of LearnerConfig fields")
     args = parser.parse_args()
-    jobs = [(*cell, args.variant, args.speech, args.evidence_channels)
+    try:  # a bad field fails here, in one line, not in a worker
+        learner_configuration(args.variant, args.override, args.evidence_channels)
+    except (TypeError, ValueError) as exc:
+        parser.error(f"--override: {exc}")
+    hearing = (args.speech, args.speech_dir, args.trigger_words, args.prototype_speakers)
+    jobs = [(*cell, args.variant, hearing, args.override, args.evidence_channels)
             for cell in itertools.product(args.tasks, args.demos, args.noise, range(args.first_seed, args.stop_seed))]
     start = time.time()
     with ProcessPoolExecutor(2) as pool:
