@@ -19,7 +19,7 @@ import itertools
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -150,10 +150,11 @@ def _results(todo: list[Run], jobs: int, scheduler: str | None):
     if not todo:
         return
     if scheduler:
-        from distributed import Client, as_completed
+        from distributed import Client
+        from distributed import as_completed as finished
 
         with Client(scheduler, timeout=30) as client:
-            for future in as_completed(client.map(run_one, todo, pure=False)):
+            for future in finished(client.map(run_one, todo, pure=False)):
                 yield future.result()
         return
     if jobs <= 1:
