@@ -52,16 +52,11 @@ def _evaluate_one(job: tuple) -> dict:
     return record
 
 
-def _progress(done: int, total: int, started: float, note: str = "") -> None:
-    width = 30
-    filled = int(width * done / total) if total else width
-    elapsed = time.time() - started
-    eta = elapsed / done * (total - done) if done else 0.0
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} seeds "
-                     f"{elapsed:5.0f}s elapsed, ~{eta:4.0f}s left {note:<30}")
-    sys.stderr.flush()
-    if done == total:
-        sys.stderr.write("\n")
+def _progress(total: int):
+    """``evaluate``'s bar on stderr (tqdm): the seeds done, the time spent and left, the last seed."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="seed", file=sys.stderr, dynamic_ncols=True)
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -70,15 +65,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     scenario, config, hearing = experiment_setup(args)  # fail early on a bad scenario or speech source
     jobs = args.jobs or min(len(args.seeds), os.cpu_count() or 1)
-    started = time.time()
     records: list[dict] = []
-    _progress(0, len(args.seeds), started)
     work = [(args, seed) for seed in args.seeds]
     pool = ProcessPoolExecutor(jobs) if jobs > 1 else None
     try:
-        for record in (pool.map if pool else map)(_evaluate_one, work):
-            records.append(record)
-            _progress(len(records), len(args.seeds), started, f"seed {record['seed']} done")
+        with _progress(len(args.seeds)) as bar:
+            for record in (pool.map if pool else map)(_evaluate_one, work):
+                records.append(record)
+                bar.set_postfix_str(f"seed {record['seed']} done", refresh=False)
+                bar.update()
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
@@ -103,12 +98,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         learner_config(variant)  # an unknown variant is refused before anything runs
     runs = sweeps.grid(args.tasks, args.demos_per_task, args.noise, args.seeds, args.variant, args.speech,
                        args.method, args.scenes_per_task)
-    started = time.time()
     print(f"{len(runs)} runs into {args.out}/runs.csv"
           + (f" on the Dask scheduler {args.scheduler}" if args.scheduler else f", {args.jobs} worker processes"),
           file=sys.stderr)
-    rows = sweeps.sweep(runs, Path(args.out), args.jobs, args.scheduler,
-                        lambda done, total, row: sweeps.progress_bar(done, total, row, started))
+    with sweeps.progress_bar() as progress:
+        rows = sweeps.sweep(runs, Path(args.out), args.jobs, args.scheduler, progress)
     for path in sweeps.plot(rows, Path(args.out)):
         print(f"wrote {path}")
     path = sweeps.write_summary(rows, Path(args.out))

@@ -14,6 +14,7 @@ rates against each parameter, the variants side by side.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import json
@@ -24,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from imitlang.learning.multitask_learner import learner_config
 from imitlang.world.random_scenario import random_scenario
@@ -121,7 +123,8 @@ def sweep(runs: list[Run], out: Path, jobs: int = 1, scheduler: str | None = Non
     scheduler : str, optional
         Address of a Dask distributed scheduler (``tcp://host:port``); the runs go to its workers.
     progress : callable, optional
-        ``progress(done, total, row)`` after every finished run.
+        ``progress(done, total, row)`` once before the first run (``row`` None: ``done`` runs are in ``runs.csv``)
+        and after every finished run (:func:`progress_bar`).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -131,6 +134,8 @@ def sweep(runs: list[Run], out: Path, jobs: int = 1, scheduler: str | None = Non
     todo = [r for r in runs if r.key not in have]
     done = len(runs) - len(todo)
     new_file = not path.exists()
+    if progress is not None:
+        progress(done, len(runs), None)
     with open(path, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         if new_file:
@@ -229,17 +234,30 @@ def plot(rows: list[dict], out: Path, parameters=("tasks", "demos_per_task", "no
     return written
 
 
-def progress_bar(done: int, total: int, row: dict, started: float, stream=sys.stderr) -> None:
-    """One line that rewrites itself: runs done, time spent and left, the last run."""
-    elapsed = time.time() - started
-    left = elapsed / max(done, 1) * (total - done)
-    filled = int(30 * done / max(total, 1))
-    stream.write(f"\r[{'#' * filled}{'.' * (30 - filled)}] {done}/{total} runs {elapsed:6.0f}s, ~{left:5.0f}s left; "
-                 f"last: {row['tasks']} tasks x {row['demos_per_task']}, noise {row['noise']:g}, seed {row['seed']}: "
-                 f"ARI {row['ari']:.2f}   ")
-    if done == total:
-        stream.write("\n")
-    stream.flush()
+@contextlib.contextmanager
+def progress_bar(stream=None):
+    """:func:`sweep`'s ``progress`` as tqdm's bar on stderr: the runs done, the time spent and left, the last run.
+
+    The bar starts at the runs ``runs.csv`` already holds (the first call), so that the time left is that of the
+    runs to do.
+    """
+    bar = None
+
+    def progress(done: int, total: int, row: dict | None) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, initial=done if row is None else done - 1, unit="run",
+                       file=stream or sys.stderr, dynamic_ncols=True)
+        if row is not None:
+            bar.set_postfix_str(f"last: {row['tasks']} tasks x {row['demos_per_task']}, noise {row['noise']:g}, "
+                                f"seed {row['seed']}: ARI {row['ari']:.2f}", refresh=False)
+            bar.update(done - bar.n)
+
+    try:
+        yield progress
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def summary(rows: list[dict]) -> dict:
