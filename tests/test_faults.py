@@ -15,10 +15,7 @@ import subprocess
 import sys
 import time
 
-import pytest
 from deployment import ENV, ROOT, Deployment, pids_matching, same_results
-
-pytestmark = pytest.mark.integration
 
 SEED = 0
 

@@ -12,8 +12,6 @@ import numpy as np
 import pytest
 from deployment import ENV, pids_matching
 
-pytestmark = pytest.mark.integration  # each case starts imitlang run
-
 
 def _run(cwd, *argv):
     return subprocess.run([sys.executable, "-m", "imitlang", "run", "--out", "out", "--run-id", "bad", *argv],

@@ -14,10 +14,7 @@ import sys
 import time
 import warnings
 
-import pytest
 from deployment import ENV, ROOT, free_port
-
-pytestmark = pytest.mark.integration
 
 RERUN = os.path.join(os.path.dirname(sys.executable), "rerun")
 

@@ -94,7 +94,6 @@ def _open(deployment: Deployment, role: str | None, auth: Path | None = None, ti
     return zenoh.open(client_config(deployment.connect, timeout_ms, credentials, role))
 
 
-@pytest.mark.integration
 def test_a_client_without_or_with_wrong_credentials_cannot_connect(tmp_path, scenario_file):
     import zenoh
 
@@ -207,7 +206,6 @@ def _robot_fakes(keys):
     return fakes
 
 
-@pytest.mark.integration
 def test_strangers_and_other_roles_change_nothing_that_was_taught(tmp_path, scenario_file, undisturbed):
     from imitlang.io.protocol import DemonstrationMessage, encode
 
@@ -276,7 +274,6 @@ def _certificates(folder: Path) -> dict:
     return {"ca": folder / "ca.pem", "cert": folder / "server.pem", "key": folder / "server.key"}
 
 
-@pytest.mark.integration
 def test_over_tls_the_run_completes_and_equals_the_undisturbed_one(tmp_path, scenario_file, undisturbed):
     tls = _certificates(tmp_path)
     port = free_port()
@@ -336,7 +333,6 @@ def namespaces():
             _ip("netns", "del", ns, check=False)
 
 
-@pytest.mark.integration
 def test_across_network_namespaces_with_a_link_cut_for_5_s(tmp_path, scenario_file, undisturbed, namespaces):
     names, links = namespaces
     wrap = {role: ["ip", "netns", "exec", ns] for role, ns in names.items()}

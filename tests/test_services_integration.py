@@ -18,8 +18,6 @@ import pytest
 
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 
-pytestmark = pytest.mark.integration
-
 ROOT = Path(__file__).resolve().parents[1]
 RERUN = str(Path(sys.executable).parent / "rerun")
 SEED = 0

@@ -54,7 +54,6 @@ def _free_port():
         return s.getsockname()[1]
 
 
-@pytest.mark.integration
 def test_the_same_sweep_runs_on_a_dask_scheduler_with_two_workers(tmp_path):
     pytest.importorskip("distributed")
     port = _free_port()

@@ -15,8 +15,6 @@ import pytest
 import soundfile
 from teach_session import TeachSession
 
-pytestmark = pytest.mark.integration
-
 
 def wav_base64(seconds: float, rate: int = 8000) -> str:
     buffer = io.BytesIO()

@@ -33,8 +33,7 @@ from teach_session import TeachSession
 from imitlang.cli import main
 from imitlang.io.recording import load
 
-pytestmark = [pytest.mark.integration,
-              pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium)")]
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium)")
 
 
 def fake_microphone(path, word: str = "flower") -> None:
