@@ -20,8 +20,6 @@ from imitlang.evaluation.records import RunRecord, read_json
 
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 
-pytestmark = pytest.mark.integration
-
 ROOT = Path(__file__).resolve().parents[1]
 RERUN = str(Path(sys.executable).parent / "rerun")
 SEED = 0

@@ -240,7 +240,9 @@ class Recorder:
         self._episode_time(step, episode, 0)
         self.rec.log("reproduction/selection", rr.TextDocument(text, media_type="text/markdown"))
         if task is not None:
-            self.rec.log("reproduction/selected", rr.AnyValues(task=int(task), framing=str(framing)))
+            # not ``task``: an episode's score has a ``task`` of another type (the true task's name), and Rerun
+            # holds one type per field name in a process
+            self.rec.log("reproduction/selected", rr.AnyValues(found_task=int(task), framing=str(framing)))
         if task_points is not None:
             self.rec.log("reproduction/task_data", rr.Points2D(task_points, radii=0.006, colors=(150, 150, 150)))
 
@@ -576,8 +578,10 @@ def load(path: str | Path) -> RecordedRun:
     once = _Query(store, "episode", ["/reproduction/selected", "/reproduction/object", "/reproduction/ideal_shape",
                                      "/episodes/**"])
     number = once.timeline("episode")
-    for n, task, framing in zip(number, once.values("/reproduction/selected", "task"),
-                                once.values("/reproduction/selected", "framing")):
+    selected = [found if found is not None else task  # ``task`` in recordings made before 2026-12-17
+                for found, task in zip(once.values("/reproduction/selected", "found_task"),
+                                       once.values("/reproduction/selected", "task"))]
+    for n, task, framing in zip(number, selected, once.values("/reproduction/selected", "framing")):
         if task is not None:
             episode(n).selected_task, episode(n).framing = int(_first(task)), str(_first(framing))
     for n, position in zip(number, once.points("/reproduction/object")):
