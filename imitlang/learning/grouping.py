@@ -34,6 +34,8 @@ from typing import Callable, Literal, Sequence
 
 import numpy as np
 
+from imitlang.numerics.neighbours import nearest_neighbours
+
 from .demonstration import Demonstration
 from .framing import FRAMINGS, Framing
 
@@ -224,7 +226,7 @@ def _differences(demonstrations, framings, velocity_weight, compare_points, rows
         queries = np.vstack([demonstrations[m].task_space(framing, velocity_weight)[i] for m, i in zip(rows, compared)])
         for k, j in enumerate(cols):
             demo = demonstrations[j]
-            _, nearest = demo.task_space_tree(framing, velocity_weight).query(queries)
+            nearest = nearest_neighbours(demo.task_space_tree(framing, velocity_weight), queries)[:, 0]
             squared = np.sum((outputs - demo.outputs[nearest]) ** 2, axis=1)
             diff[:, k, f] = np.bincount(owner, weights=squared, minlength=len(rows)) / counts
         diff[np.asarray(rows)[:, None] == np.asarray(cols)[None, :], f] = 0.0

@@ -28,6 +28,8 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from imitlang.numerics.neighbours import nearest_neighbours
+
 from .demonstration import Demonstration
 from .framing import Framing
 from .gmm import fit_gmm
@@ -149,8 +151,7 @@ class ILOGMR:
         xq = self.query(hand, velocity, object_position)
         if not np.all(np.isfinite(xq)):
             raise ValueError(f"state contains NaN or infinity: {xq}")
-        _, neighbours = self._tree.query(xq, k=self.n_neighbours)
-        neighbours = np.atleast_1d(neighbours)
+        neighbours = nearest_neighbours(self._tree, xq, self.n_neighbours)
         gmm = fit_gmm(self._samples[neighbours], self.n_components, self.rng)
         out = regress(gmm, xq, self.inputs.shape[1])
         norm = np.hypot(out[0], out[1])

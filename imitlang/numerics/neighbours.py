@@ -1,0 +1,62 @@
+"""Nearest neighbours with a stated tie rule.
+
+Two data points at exactly the same distance from a query are not rare in
+demonstrations: a mouse moves on a pixel grid, so positions, and so the
+distances between them, repeat. A KD-tree returns such ties in an order of
+its own, which depends on how the tree was built; which of them is "the
+closest point" (paper II-C, the policy difference) or among "the N points
+closest to x_q" (II-E, ILO-GMR) would then depend on the library. Here the
+rule is stated and the same everywhere: nearest first, and of points at
+equal distance the one that comes first in the data (the lower index).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["nearest_neighbours"]
+
+
+def nearest_neighbours(tree: cKDTree, queries: np.ndarray, k: int = 1) -> np.ndarray:
+    """Indices of the ``k`` data points nearest each query, nearest first, ties to the lower index.
+
+    Parameters
+    ----------
+    tree : scipy.spatial.cKDTree
+        Built on the data, shape (n_points, n_dims).
+    queries : array, shape (n_queries, n_dims) or (n_dims,)
+    k : int
+        Neighbours per query (at most ``n_points``).
+
+    Returns
+    -------
+    indices : array of int, shape (n_queries, k), or (k,) for a single query
+        Sorted by distance, then by index. A point tied with the k-th
+        nearest is left out only if its index is higher than every chosen
+        point at that distance.
+    """
+    q = np.asarray(queries, dtype=float)
+    single = q.ndim == 1
+    q = np.atleast_2d(q)
+    k = min(int(k), tree.n)
+    if k < 1:
+        raise ValueError(f"k must be at least 1, got {k}")
+    wide = min(k + 1, tree.n)  # one more than asked: is the k-th tied with the next?
+    distance, index = tree.query(q, k=wide)
+    distance, index = distance.reshape(len(q), wide), index.reshape(len(q), wide)
+    order = np.lexsort((index, distance), axis=-1)
+    distance = np.take_along_axis(distance, order, axis=-1)
+    index = np.take_along_axis(index, order, axis=-1)
+    if wide > k:
+        for row in np.flatnonzero(distance[:, k - 1] == distance[:, k]):
+            index[row, :k] = _with_every_tie(tree, q[row], distance[row, k - 1], k)
+    chosen = index[:, :k]
+    return chosen[0] if single else chosen
+
+
+def _with_every_tie(tree: cKDTree, query: np.ndarray, radius: float, k: int) -> np.ndarray:
+    """The k nearest of one query when more points than fit lie at the k-th distance, shape (k,)."""
+    candidates = np.asarray(tree.query_ball_point(query, radius * (1 + 1e-9) + 1e-300), dtype=int)
+    squared = np.sum((tree.data[candidates] - query) ** 2, axis=1)
+    return candidates[np.lexsort((candidates, squared))][:k]
