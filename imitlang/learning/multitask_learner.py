@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
+from scipy.special import expit
 
 from imitlang.numerics.seeds import episode_rng
 
@@ -22,7 +23,13 @@ from .framing import FRAMINGS, Framing
 from .grouping import GroupingConfig, GroupingResult, GroupingState, group, group_incrementally, regroup
 from .ilogmr import ILOGMR
 from .selection import TaskRegions, fit_task_regions, log_relevance, speech_concentration, speech_switch_fraction
-from .sharing import RegionPrior, fit_shared_regions, speech_background_regions
+from .sharing import (
+    RegionPrior,
+    fit_shared_regions,
+    speech_background_regions,
+    speech_trigger_evidence,
+    with_background_channel,
+)
 
 __all__ = ["LearnerConfig", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config", "Grouper"]
 
@@ -59,18 +66,25 @@ class LearnerConfig:
         the Gaussian (False as printed).
     n_neighbours, n_components : int
         N and M of ILO-GMR (II-E).
+    speech_verdict : {"switch", "evidence"}
+        How the learner finds whether speech triggers a task. "switch": other
+        sounds heard make it select another task in that task's typical scene
+        more often than ``speech_switch_threshold``
+        (:func:`imitlang.learning.selection.speech_switch_fraction`).
+        "evidence": the Bayes factor of "what is heard tells the task apart
+        from another task done in the same scene, its sounds being its own"
+        against "its sounds are the background of the untriggered tasks" is
+        positive (:func:`imitlang.learning.sharing.speech_trigger_evidence`).
     speech_switch_threshold : float
-        Speech counts as a trigger of a task when other sounds heard make the
-        learner select another task in that task's typical scene more often
-        than this (:func:`imitlang.learning.selection.speech_switch_fraction`).
+        The switch fraction above which speech triggers a task (``speech_verdict="switch"``).
     speech_background : bool
         With shared regions: once the learner has found the tasks speech does
         not trigger, they get one speech region fitted on all their sounds,
         and each task it triggers its own
-        (:func:`imitlang.learning.sharing.with_background_channel`); the verdicts are
-        taken again with these regions until they agree
-        (:func:`imitlang.learning.sharing.speech_background_regions`). False: the
-        regions found first select, and give the verdicts.
+        (:func:`imitlang.learning.sharing.with_background_channel`); with the
+        switch verdict, the verdicts are taken again with these regions until
+        they agree (:func:`imitlang.learning.sharing.speech_background_regions`).
+        False: the regions found first select (and give the switch verdicts).
     hearing : {"default", "printed"}
         How the learner hears (II-A): with the speech source's measured
         encoder, or as printed (:class:`imitlang.speech.prototypes.PrintedSpeechEncoder`).
@@ -85,11 +99,14 @@ class LearnerConfig:
     predictive: bool = False
     n_neighbours: int = 30
     n_components: int = 2
+    speech_verdict: str = "switch"
     speech_switch_threshold: float = 0.4
     speech_background: bool = False
     hearing: str = "default"
 
     def __post_init__(self) -> None:
+        if self.speech_verdict not in ("switch", "evidence"):
+            raise ValueError(f"speech_verdict must be 'switch' or 'evidence', got {self.speech_verdict!r}")
         if self.hearing not in ("default", "printed"):
             raise ValueError(f"hearing must be 'default' or 'printed', got {self.hearing!r}")
         if self.regions not in ("separate", "shared"):
@@ -117,6 +134,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             join_fragments=True,
         ),
         regions="shared",
+        speech_verdict="evidence",
         speech_background=True,
     ),
 }
@@ -143,12 +161,16 @@ class LearnedTask:
         Demonstrations assigned to the task.
     framing : Framing
     speech_relevance : float
-        Fraction of other sounds that change the selection in this task's
-        scene (:func:`imitlang.learning.selection.speech_switch_fraction`).
+        How much what is said decides this task, in [0, 1]: with the switch
+        verdict, the fraction of other sounds that change the selection in its
+        scene (:func:`imitlang.learning.selection.speech_switch_fraction`);
+        with the evidence verdict, the probability that speech triggers it
+        (:func:`imitlang.learning.sharing.speech_trigger_evidence`, at even prior odds).
     speech_concentration : float
         Nats (:func:`imitlang.learning.selection.speech_concentration`), a diagnostic.
     speech_triggers : bool
-        ``speech_relevance`` above the config's ``speech_switch_threshold``.
+        The verdict: ``speech_relevance`` above the config's
+        ``speech_switch_threshold`` (switch) or above 1/2 (evidence).
     """
 
     index: int
@@ -258,7 +280,14 @@ class Learner:
                 self.config.predictive,
             )
         concentration = speech_concentration(regions, SPEECH_DIMS)
-        if self.config.regions == "shared" and self.config.speech_background:
+        if self.config.speech_verdict == "evidence":
+            log_bf, triggers = speech_trigger_evidence(contexts, result.labels, result.n_tasks, CONTEXT_CHANNELS,
+                                                       self.config.region_prior)
+            relevance = expit(log_bf)
+            if self.config.regions == "shared" and self.config.speech_background and not triggers.all():
+                regions = with_background_channel(regions, contexts, result.labels, "speech", SPEECH_DIMS,
+                                                  np.flatnonzero(~triggers), self.config.region_prior)
+        elif self.config.regions == "shared" and self.config.speech_background:
             regions, relevance, triggers = speech_background_regions(
                 regions, contexts, result.labels, SPEECH_DIMS, self.config.speech_switch_threshold,
                 self.config.region_prior)

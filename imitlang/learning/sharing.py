@@ -62,9 +62,11 @@ __all__ = [
     "nig_posterior",
     "nig_log_evidence",
     "share_channel",
+    "channel_sharing",
     "fit_shared_regions",
     "with_background_channel",
     "speech_background_regions",
+    "speech_trigger_evidence",
 ]
 
 
@@ -297,19 +299,44 @@ def fit_shared_regions(
     variances = np.zeros_like(means)
     shared = {}
     for name, part in channels.items():
-        samples = [contexts[labels == t, part] for t in range(n_tasks)]
-        scales = prior.scale_grid if name in prior.evidence_channels else (None,)
-        best = None
-        for scale in scales:
-            hyper = prior.hyperparameters(contexts[:, part], name, scale)
-            groups = share_channel(samples, *hyper, prior.merge_bias)
-            evidence = float(sum(_log_evidence_of(*_statistics(np.concatenate([samples[t] for t in g])), *hyper)
-                                 for g in groups))
-            if best is None or evidence > best[0]:
-                best = (evidence, groups, hyper)
-        _, shared[name], hyper = best
+        shared[name], hyper = channel_sharing(contexts, labels, n_tasks, name, part, prior)
         _fit_groups(contexts, labels, shared[name], part, hyper, means, variances)
     return TaskRegions(means, variances, np.var(contexts, axis=0), None, shared)
+
+
+def channel_sharing(
+    contexts: np.ndarray,
+    labels: np.ndarray,
+    n_tasks: int,
+    channel: str,
+    part: slice,
+    prior: RegionPrior = RegionPrior(),
+) -> tuple[list[list[int]], tuple]:
+    """Which tasks share one channel, and the prior they were found with.
+
+    For a channel of ``prior.evidence_channels`` the variance scale is chosen
+    from ``prior.scale_grid`` by the evidence: the scale whose agglomerative
+    partition (:func:`share_channel`) has the highest summed log evidence
+    (type-II maximum likelihood); any other channel keeps its set scale.
+
+    Returns
+    -------
+    groups : list of lists of int
+        As :func:`share_channel`.
+    hyper : tuple
+        ``(mu_0, kappa_0, alpha_0, beta_0)`` of the chosen scale (:meth:`RegionPrior.hyperparameters`).
+    """
+    samples = [contexts[labels == t, part] for t in range(n_tasks)]
+    scales = prior.scale_grid if channel in prior.evidence_channels else (None,)
+    best = None
+    for scale in scales:
+        hyper = prior.hyperparameters(contexts[:, part], channel, scale)
+        groups = share_channel(samples, *hyper, prior.merge_bias)
+        evidence = float(sum(_log_evidence_of(*_statistics(np.concatenate([samples[t] for t in g])), *hyper)
+                             for g in groups))
+        if best is None or evidence > best[0]:
+            best = (evidence, groups, hyper)
+    return best[1], best[2]
 
 
 def _fit_groups(contexts, labels, groups, part, hyper, means, variances):
@@ -432,3 +459,146 @@ def speech_background_regions(
             break
         triggers = again
     return regions, fraction, triggers
+
+
+def _mixture_evidence(n, s1, s2, hypers) -> np.ndarray:
+    """Log evidence from sufficient statistics with the prior's variance scale uniform over ``hypers``.
+
+    ``log (1/S) sum_s p(x | hyper_s)``: a scale-mixture prior, so that a tight group of sounds (one
+    word) and a spread one (random sounds) are each scored at the scales that suit them.
+    """
+    each = np.stack([_log_evidence_of(n, s1, s2, *hyper) for hyper in hypers])
+    return np.logaddexp.reduce(each, axis=0) - np.log(len(hypers))
+
+
+def _pair_sharing(n, s1, s2, evidence) -> np.ndarray:
+    """Log Bayes factor of one distribution for tasks ``t`` and ``u`` against one each, shape (T, T).
+
+    ``n``, ``s1``, ``s2``: each task's count, sums and sums of squares; ``evidence(n, s1, s2)`` the log
+    evidence over any leading shape.
+    """
+    own = evidence(n, s1, s2)
+    union = evidence(n[:, None] + n[None, :], s1[:, None] + s1[None, :], s2[:, None] + s2[None, :])
+    return union - own[:, None] - own[None, :]
+
+
+def speech_trigger_evidence(
+    contexts: np.ndarray,
+    labels: np.ndarray,
+    n_tasks: int,
+    channels: dict[str, slice],
+    prior: RegionPrior = RegionPrior(),
+    speech: str = "speech",
+    max_rounds: int = 5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Whether what is said triggers each task: a Bayes factor from a model of the context (II-D).
+
+    What is said triggers a task when it is what tells the task apart from
+    another task done in the same scene ("consistently making certain
+    movements in response to certain words and making other movements in
+    response to certain object positions", paper fig. 1). Two hypotheses about
+    task ``t`` are compared with the Normal-inverse-gamma evidence of
+    :func:`share_channel`:
+
+    * *triggered*: some other task ``u`` shares ``t``'s scene (one
+      distribution explains both tasks' values in every channel but speech:
+      where the hand starts, where the object is) and is told from ``t`` by
+      what is heard (two distributions explain their sounds better than one);
+      and ``t``'s sounds come from a region of their own;
+    * *not triggered*: otherwise, ``t``'s sounds being drawn from the
+      background that the untriggered tasks share.
+
+    With even prior odds for each of the ``K`` channel events, the
+    probability of the conjunction for the most probable ``u`` is
+    ``p_t = max_u prod_c sigmoid(b_tuc)`` (``b_tuc`` the log Bayes factor of
+    sharing channel ``c``, negated for speech); its log Bayes factor against
+    the other ``2^K - 1`` cases is ``logit(p_t) + log(2^K - 1)``. To it is
+    added the log Bayes factor of ``t``'s sounds under a region of their own
+    against their pooling with the sounds of the other untriggered tasks (0
+    when there is none). The untriggered tasks are first those of the scene
+    term alone; the verdicts are then taken again with the background they
+    give, until they no longer change (at most ``max_rounds`` rounds).
+
+    A task alone in its scene is never judged triggered by the words heard
+    in other scenes, which the switch fraction
+    (:func:`~imitlang.learning.selection.speech_switch_fraction`) does when
+    another task's word, placed in its scene, outweighs the object. The
+    scene channels use the prior the shared regions use
+    (:func:`channel_sharing`); the speech channel's variance scale is
+    marginalised over ``prior.scale_grid`` (:func:`_mixture_evidence`), since a
+    word's sounds are tight and random sounds are not.
+
+    Parameters
+    ----------
+    contexts : array, shape (n_demos, n_context)
+    labels : array of int, shape (n_demos,)
+        Task of each demonstration, in ``0 .. n_tasks - 1``.
+    n_tasks : int
+    channels : dict of str to slice
+        The context's channels (:data:`imitlang.learning.demonstration.CONTEXT_CHANNELS`).
+    prior : RegionPrior
+    speech : str
+        The name of the speech channel in ``channels``.
+    max_rounds : int
+
+    Returns
+    -------
+    log_bayes_factor : array, shape (n_tasks,)
+        Nats in favour of "speech triggers the task" (``-inf`` for a task
+        with no other task to be told from); ``expit`` of it is the
+        probability at even prior odds.
+    triggers : array of bool, shape (n_tasks,)
+        ``log_bayes_factor > 0``.
+    """
+    contexts = np.asarray(contexts, dtype=float)
+    labels = np.asarray(labels)
+    if speech not in channels:
+        raise ValueError(f"channels must hold the speech channel {speech!r}, got {sorted(channels)}")
+
+    def statistics(part):
+        rows = [contexts[labels == t, part] for t in range(n_tasks)]
+        return (np.array([len(r) for r in rows], dtype=float), np.array([r.sum(axis=0) for r in rows]),
+                np.array([(r ** 2).sum(axis=0) for r in rows]))
+
+    log_p = np.zeros((n_tasks, n_tasks))
+    for name, part in channels.items():
+        if name == speech:
+            continue
+        _, hyper = channel_sharing(contexts, labels, n_tasks, name, part, prior)
+        log_p += _log_sigmoid(_pair_sharing(*statistics(part), lambda n, s1, s2: _log_evidence_of(n, s1, s2, *hyper)))
+    sounds = statistics(channels[speech])
+    hypers = [prior.hyperparameters(contexts[:, channels[speech]], speech, scale) for scale in prior.scale_grid]
+
+    def evidence(n, s1, s2):
+        return _mixture_evidence(n, s1, s2, hypers)
+
+    log_p += _log_sigmoid(-_pair_sharing(*sounds, evidence))
+    np.fill_diagonal(log_p, -np.inf)
+    best = log_p.max(axis=1)
+    scene = best - np.log(np.maximum(-np.expm1(best), np.finfo(float).tiny)) + np.log(2.0 ** len(channels) - 1)
+    n, s1, s2 = sounds
+    own = evidence(n, s1, s2)
+    triggers = scene > 0
+    log_bf = scene
+    for _ in range(max_rounds):
+        background = ~triggers
+        rest_n = n[background].sum() - n * background  # the other untriggered tasks' sounds
+        rest_s1 = s1[background].sum(axis=0) - s1 * background[:, None]
+        rest_s2 = s2[background].sum(axis=0) - s2 * background[:, None]
+        pooled = rest_n > 0
+        apart = np.zeros(n_tasks)
+        if pooled.any():
+            rest = evidence(rest_n[pooled], rest_s1[pooled], rest_s2[pooled])
+            union = evidence(n[pooled] + rest_n[pooled], s1[pooled] + rest_s1[pooled], s2[pooled] + rest_s2[pooled])
+            apart[pooled] = own[pooled] + rest - union
+        log_bf = scene + apart
+        again = log_bf > 0
+        if np.array_equal(again, triggers):
+            break
+        triggers = again
+    return log_bf, log_bf > 0
+
+
+def _log_sigmoid(x: np.ndarray) -> np.ndarray:
+    """``log(1 / (1 + exp(-x)))``, without overflow."""
+    return -np.logaddexp(0.0, -x)
