@@ -232,3 +232,107 @@ def test_the_evidence_from_sufficient_statistics_is_the_evidence_of_the_samples(
         mu0, beta0 = np.array([0.1, 3.0, -1.0]), np.array([0.4, 0.2, 0.9])
         assert _log_evidence_of(*_statistics(x), mu0, 0.3, 2.0, beta0) == pytest.approx(
             nig_log_evidence(x, mu0, 0.3, 2.0, beta0), abs=1e-9)
+
+
+# --- the speech verdict from the evidence ------------------------------------------------------
+
+COMMON_OBJECT, COMMON_HAND = ((-1.0, 1.0), (1.0, 2.0)), ((-0.25, 0.25), (-1.5, -1.25))
+
+
+def contexts_beside_words(rng, object_box=((1.1, 1.85), (1.0, 1.75)), hand_box=((0.35, 0.85), (-1.5, -1.25)), n=4):
+    """Three word tasks in one scene, an object task and a hand task whose boxes touch that scene's.
+
+    The layout of the random task sets (`world.random_scenario`): the word tasks' objects lie in the common
+    object region and their hands start in the common hand region; task 3 has an object region of its own
+    0.1 to the right of the common one, task 4 a hand region of its own 0.1 to the right of the common one.
+    Speech as the oracle hears it: a word 0.9 in its own dimension and 0.2 in the others, plus noise
+    0.05; random sounds uniform in [0.1, 0.6].
+    """
+    tasks = [(COMMON_HAND, COMMON_OBJECT, 0), (COMMON_HAND, COMMON_OBJECT, 1), (COMMON_HAND, COMMON_OBJECT, 2),
+             (COMMON_HAND, object_box, None), (hand_box, COMMON_OBJECT, None)]
+    rows = []
+    for hand, obj, word in tasks:
+        for _ in range(n):
+            h = rng.uniform([hand[0][0], hand[1][0]], [hand[0][1], hand[1][1]])
+            o = rng.uniform([obj[0][0], obj[1][0]], [obj[0][1], obj[1][1]])
+            s = rng.uniform(0.1, 0.6, 3) if word is None else np.where(np.arange(3) == word, 0.9, 0.2) + rng.normal(
+                0, 0.05, 3)
+            rows.append(np.concatenate([h, o, s]))
+    return np.array(rows), np.repeat(np.arange(len(tasks)), n)
+
+
+WORD_TASKS = [True, True, True, False, False]
+
+
+def test_a_task_beside_word_tasks_is_not_judged_triggered_by_their_words_over_many_seeds():
+    """The switch fraction's failure: another task's word, heard in the object task's scene, switches it."""
+    from imitlang.learning.sharing import speech_background_regions, speech_trigger_evidence
+
+    sp = CONTEXT_CHANNELS["speech"]
+    switch_wrong, evidence_wrong = np.zeros(5, int), np.zeros(5, int)
+    for seed in range(40):
+        contexts, labels = contexts_beside_words(np.random.default_rng(seed))
+        first = fit_shared_regions(contexts, labels, 5, CONTEXT_CHANNELS)
+        _, _, switch = speech_background_regions(first, contexts, labels, sp, 0.4)
+        _, evidence = speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS)
+        switch_wrong += switch != WORD_TASKS
+        evidence_wrong += evidence != WORD_TASKS
+    assert switch_wrong[3] >= 30 and switch_wrong[4] >= 15, switch_wrong  # measured 38 and 23 of 40
+    assert evidence_wrong.sum() <= 8, evidence_wrong  # measured 5: the object task 4 times, the hand task once
+
+
+def test_the_evidence_verdict_finds_the_word_tasks_of_paper2010_like_contexts_over_many_seeds():
+    from imitlang.learning.sharing import speech_trigger_evidence
+
+    right = 0
+    for seed in range(20):
+        contexts, labels, _ = _paper2010_like_contexts(np.random.default_rng(seed))
+        log_bf, triggers = speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS)
+        assert np.array_equal(triggers, log_bf > 0)
+        right += triggers.tolist() == WORD_TASKS
+    assert right >= 19, right
+
+
+def test_a_task_split_in_two_keeps_its_verdict_in_both_halves_over_many_seeds():
+    """As a grouping that splits a task gives it: a word task's halves hear one word, an object task's random sounds."""
+    from imitlang.learning.sharing import speech_background_regions, speech_trigger_evidence
+
+    switch_wrong = evidence_wrong = 0
+    for seed in range(20):
+        contexts, labels = contexts_beside_words(np.random.default_rng(seed), object_box=((-1.95, -1.2), (0.5, 1.25)),
+                                                 hand_box=((0.5, 1.0), (-1.1, -0.85)), n=8)
+        for task in (0, 3, 4):
+            split = labels.copy()
+            split[np.flatnonzero(labels == task)[4:]] = 5
+            truth = WORD_TASKS + [WORD_TASKS[task]]
+            first = fit_shared_regions(contexts, split, 6, CONTEXT_CHANNELS)
+            switch_wrong += int(np.sum(speech_background_regions(first, contexts, split, CONTEXT_CHANNELS["speech"],
+                                                                 0.4)[2] != truth))
+            evidence_wrong += int(np.sum(speech_trigger_evidence(contexts, split, 6, CONTEXT_CHANNELS)[1] != truth))
+    assert switch_wrong >= 60, switch_wrong  # measured 88 of 360 verdicts
+    assert evidence_wrong <= 3, evidence_wrong  # measured 0
+
+
+def test_speech_triggers_no_task_alone_in_its_scene_and_the_speech_channel_is_required():
+    """A word heard in one scene only tells nothing apart: the scene alone triggers that task (random task sets)."""
+    from imitlang.learning.sharing import speech_trigger_evidence
+
+    contexts, labels = contexts_beside_words(np.random.default_rng(4), object_box=((-1.0, -0.25), (-1.25, -0.5)))
+    alone = np.isin(labels, [0, 3])  # one word task and an object task far from it: each alone in its scene
+    log_bf, triggers = speech_trigger_evidence(contexts[alone], (labels[alone] == 3).astype(int), 2, CONTEXT_CHANNELS)
+    assert not triggers.any(), log_bf
+    log_bf, triggers = speech_trigger_evidence(contexts[labels == 0], np.zeros(4, int), 1, CONTEXT_CHANNELS)
+    assert log_bf.tolist() == [-np.inf] and not triggers[0]
+    with pytest.raises(ValueError, match="speech channel 'speech'"):
+        speech_trigger_evidence(contexts, labels, 5, {"hand": slice(0, 2), "object": slice(2, None)})
+
+
+def test_the_scale_mixture_of_one_scale_is_that_scale_s_evidence():
+    from imitlang.learning.sharing import _log_evidence_of, _mixture_evidence, _statistics
+
+    x = np.random.default_rng(2).normal(0.4, 0.1, (5, 3))
+    hypers = [RegionPrior().hyperparameters(x, "speech", scale) for scale in (0.01, 1.0)]
+    stats = _statistics(x)
+    assert _mixture_evidence(*stats, hypers[:1]) == pytest.approx(_log_evidence_of(*stats, *hypers[0]))
+    each = [_log_evidence_of(*stats, *h) for h in hypers]
+    assert _mixture_evidence(*stats, hypers) == pytest.approx(np.log(np.mean(np.exp(each))))

@@ -12,7 +12,10 @@ hand's start position, the object's position and the speech vector (see
 :func:`imitlang.learning.demonstration.context_vector`). A dimension in which a task's
 members agree closely (a narrow Gaussian) is one that triggers the task; that
 is how the learner finds, unaided, that speech matters for some tasks and not
-for others (:func:`speech_switch_fraction`, the task's *speech relevance*).
+for others: here by whether other sounds switch the selection away from a
+task (:func:`speech_switch_fraction`, the task's *speech relevance* in the
+``paper`` variant); the default's verdict is the Bayes factor of
+:func:`imitlang.learning.sharing.speech_trigger_evidence`.
 
 The mean and variance of a task's data are the maximum-likelihood ones
 (divisor ``n``); a relative floor of ``1e-12`` of the pooled variance keeps a
@@ -169,7 +172,8 @@ def speech_concentration(regions: TaskRegions, speech_dims: slice | np.ndarray) 
     Half the mean log ratio of the pooled variance to the task's variance over
     the speech dimensions: 0 when the task's members heard sounds as varied as
     all sounds heard, large when they all heard the same word. The learner's
-    verdict on speech is :func:`speech_switch_fraction`, not this.
+    verdict on speech is :func:`speech_switch_fraction` or
+    :func:`imitlang.learning.sharing.speech_trigger_evidence`, not this.
 
     Returns
     -------

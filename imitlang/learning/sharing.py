@@ -29,11 +29,15 @@ starting from one group per task, the two groups whose union raises the log
 evidence most are merged (the log Bayes factor of "one distribution" over
 "two", plus ``merge_bias``), until no merge raises it.
 
-Speech then follows the learner's own verdict on it
-(:func:`speech_background_regions`): the tasks it does not trigger share one
-background speech region, each task it triggers has its own
-(:func:`with_background_channel`), and the verdicts are taken again with
-these regions until they agree.
+Speech then follows the learner's own verdict on it: the tasks it does not
+trigger share one background speech region, each task it triggers has its
+own (:func:`with_background_channel`). The default's verdict comes from the
+same evidence (:func:`speech_trigger_evidence`): speech triggers a task when
+what is heard tells it apart from another task done in the same scene, the
+scene being the channels two tasks share. With the switch fraction's verdict
+instead (:func:`~imitlang.learning.selection.speech_switch_fraction`), the
+verdicts are taken again with the regions they give until they agree
+(:func:`speech_background_regions`).
 
 Every function here is pure; :func:`fit_shared_regions` returns the
 :class:`~imitlang.learning.selection.TaskRegions` that :func:`~imitlang.learning.selection.log_relevance`
@@ -434,6 +438,7 @@ def speech_background_regions(
     threshold : float
     prior : RegionPrior
     max_rounds : int
+        At least 1.
 
     Returns
     -------
@@ -515,9 +520,16 @@ def speech_trigger_evidence(
     the other ``2^K - 1`` cases is ``logit(p_t) + log(2^K - 1)``. To it is
     added the log Bayes factor of ``t``'s sounds under a region of their own
     against their pooling with the sounds of the other untriggered tasks (0
-    when there is none). The untriggered tasks are first those of the scene
-    term alone; the verdicts are then taken again with the background they
-    give, until they no longer change (at most ``max_rounds`` rounds).
+    when there is none). At first the background is every other task's
+    sounds; the verdicts are then taken again with the background of the
+    tasks they find untriggered, until they no longer change (at most
+    ``max_rounds`` rounds). When they come back to an earlier round's
+    instead (a cycle: with two tasks alone in their scenes, each hearing its
+    own kind of sound, the background is either task or none), the round of
+    the cycle is kept whose verdicts make the context most probable: the sum
+    of the triggered tasks' scene terms and of the log evidence of the
+    sounds, each triggered task's on its own and the untriggered tasks'
+    pooled.
 
     A task alone in its scene is never judged triggered by the words heard
     in other scenes, which the switch fraction
@@ -540,6 +552,7 @@ def speech_trigger_evidence(
     speech : str
         The name of the speech channel in ``channels``.
     max_rounds : int
+        At least 1.
 
     Returns
     -------
@@ -554,6 +567,8 @@ def speech_trigger_evidence(
     labels = np.asarray(labels)
     if speech not in channels:
         raise ValueError(f"channels must hold the speech channel {speech!r}, got {sorted(channels)}")
+    if max_rounds < 1:
+        raise ValueError(f"max_rounds must be at least 1, got {max_rounds}")
 
     def statistics(part):
         rows = [contexts[labels == t, part] for t in range(n_tasks)]
@@ -578,25 +593,42 @@ def speech_trigger_evidence(
     scene = best - np.log(np.maximum(-np.expm1(best), np.finfo(float).tiny)) + np.log(2.0 ** len(channels) - 1)
     n, s1, s2 = sounds
     own = evidence(n, s1, s2)
-    triggers = scene > 0
-    log_bf = scene
+    triggers = np.zeros(n_tasks, dtype=bool)  # at first every other task's sounds are the background
+    seen, rounds = [triggers], []
     for _ in range(max_rounds):
-        background = ~triggers
-        rest_n = n[background].sum() - n * background  # the other untriggered tasks' sounds
-        rest_s1 = s1[background].sum(axis=0) - s1 * background[:, None]
-        rest_s2 = s2[background].sum(axis=0) - s2 * background[:, None]
-        pooled = rest_n > 0
-        apart = np.zeros(n_tasks)
-        if pooled.any():
-            rest = evidence(rest_n[pooled], rest_s1[pooled], rest_s2[pooled])
-            union = evidence(n[pooled] + rest_n[pooled], s1[pooled] + rest_s1[pooled], s2[pooled] + rest_s2[pooled])
-            apart[pooled] = own[pooled] + rest - union
-        log_bf = scene + apart
-        again = log_bf > 0
-        if np.array_equal(again, triggers):
+        rounds.append(scene + _apart_from_background(n, s1, s2, own, ~triggers, evidence))
+        triggers = rounds[-1] > 0
+        if any(np.array_equal(triggers, earlier) for earlier in seen):
             break
-        triggers = again
+        seen.append(triggers)
+    # rounds[i] was taken with the verdicts seen[i]; the last verdicts equal those of seen[start]: the last
+    # round's own (converged), or an earlier round's (a cycle: rounds[start:])
+    start = next((i for i, earlier in enumerate(seen) if np.array_equal(triggers, earlier)), len(rounds) - 1)
+    cycle = rounds[min(start, len(rounds) - 1):]
+
+    def log_evidence(verdicts):  # of every task's scene term and of the sounds, for these verdicts
+        background = ~verdicts
+        pooled = evidence(n[background].sum(), s1[background].sum(axis=0), s2[background].sum(axis=0)) \
+            if background.any() else 0.0
+        return float(scene[verdicts].sum() + own[verdicts].sum() + pooled)
+
+    log_bf = max(cycle, key=lambda r: log_evidence(r > 0))
     return log_bf, log_bf > 0
+
+
+def _apart_from_background(n, s1, s2, own, background, evidence):
+    """Log Bayes factor of each task's sounds under a region of their own against their pooling with the
+    sounds of the other ``background`` tasks (0 where there is none)."""
+    rest_n = n[background].sum() - n * background
+    rest_s1 = s1[background].sum(axis=0) - s1 * background[:, None]
+    rest_s2 = s2[background].sum(axis=0) - s2 * background[:, None]
+    pooled = rest_n > 0
+    apart = np.zeros(len(n))
+    if pooled.any():
+        rest = evidence(rest_n[pooled], rest_s1[pooled], rest_s2[pooled])
+        union = evidence(n[pooled] + rest_n[pooled], s1[pooled] + rest_s1[pooled], s2[pooled] + rest_s2[pooled])
+        apart[pooled] = own[pooled] + rest - union
+    return apart
 
 
 def _log_sigmoid(x: np.ndarray) -> np.ndarray:
