@@ -44,6 +44,8 @@ __all__ = [
     "GroupingState",
     "GroupingResult",
     "policy_differences",
+    "pair_differences",
+    "extend_pair_differences",
     "initial_memberships",
     "warm_start",
     "extend_differences",
@@ -214,22 +216,136 @@ def policy_differences(
     return _differences(demonstrations, framings, velocity_weight, compare_points, np.arange(n), np.arange(n))
 
 
+def _compared_samples(demonstrations, rows, compare_points):
+    """The compared samples of each of ``rows``, stacked: their indices per row, the row (position in
+    ``rows``) of each, and the number of each row's."""
+    compared = [_compare_indices(demonstrations[m].n_samples, compare_points) for m in rows]
+    owner = np.repeat(np.arange(len(rows)), [len(i) for i in compared])  # the row of each compared point
+    return compared, owner, np.bincount(owner, minlength=len(rows))
+
+
+def _mean_nearest_errors(demo: Demonstration, framing: Framing, velocity_weight: float, queries: np.ndarray,
+                         outputs: np.ndarray, owner: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """``diff_mnf`` of the demonstrations ``m`` that own the queries against ``n = demo`` (II-C): the mean,
+    over each owner's compared samples, of the squared difference between its outputs and those of
+    ``demo``'s nearest samples in the framing's task space, shape (len(counts),)."""
+    nearest = nearest_neighbours(demo.task_space_tree(framing, velocity_weight), queries)[:, 0]
+    squared = np.sum((outputs - demo.outputs[nearest]) ** 2, axis=1)
+    return np.bincount(owner, weights=squared, minlength=len(counts)) / counts
+
+
 def _differences(demonstrations, framings, velocity_weight, compare_points, rows, cols) -> np.ndarray:
     """``diff[rows][:, cols]`` of :func:`policy_differences`, each entry computed as there, shape
     (len(rows), len(cols), n_framings)."""
-    compared = [_compare_indices(demonstrations[m].n_samples, compare_points) for m in rows]
-    owner = np.repeat(np.arange(len(rows)), [len(i) for i in compared])  # the row of each compared point
-    counts = np.bincount(owner, minlength=len(rows))
+    compared, owner, counts = _compared_samples(demonstrations, rows, compare_points)
     outputs = np.vstack([demonstrations[m].outputs[i] for m, i in zip(rows, compared)])
     diff = np.zeros((len(rows), len(cols), len(framings)))
     for f, framing in enumerate(framings):
         queries = np.vstack([demonstrations[m].task_space(framing, velocity_weight)[i] for m, i in zip(rows, compared)])
         for k, j in enumerate(cols):
-            demo = demonstrations[j]
-            nearest = nearest_neighbours(demo.task_space_tree(framing, velocity_weight), queries)[:, 0]
-            squared = np.sum((outputs - demo.outputs[nearest]) ** 2, axis=1)
-            diff[:, k, f] = np.bincount(owner, weights=squared, minlength=len(rows)) / counts
+            diff[:, k, f] = _mean_nearest_errors(demonstrations[j], framing, velocity_weight, queries, outputs, owner,
+                                                 counts)
         diff[np.asarray(rows)[:, None] == np.asarray(cols)[None, :], f] = 0.0
+    return diff
+
+
+def pair_differences(
+    demonstrations: Sequence[Demonstration],
+    pairs: np.ndarray,
+    framings: Sequence[Framing],
+    velocity_weight: float,
+    compare_points: int = 10,
+) -> np.ndarray:
+    """The policy differences ``diff_mnf`` of the given pairs only, both ways (II-C).
+
+    Each entry is computed as :func:`policy_differences` computes it (the same
+    look-up, :func:`_mean_nearest_errors`): the compared samples of every
+    demonstration paired with ``n`` are looked up in ``n``'s KD-tree in one
+    query. Memory: the result, ``16 n_pairs n_framings`` bytes, and one
+    column's queries at a time; no (n_demos, n_demos) array.
+
+    Parameters
+    ----------
+    demonstrations : sequence of Demonstration
+    pairs : array of int, shape (n_pairs, 2)
+        ``(i, j)`` with ``i != j`` (:func:`imitlang.learning.candidates.candidate_pairs`).
+    framings : sequence of Framing
+    velocity_weight : float
+    compare_points : int
+
+    Returns
+    -------
+    diff : array, shape (n_pairs, 2, n_framings)
+        ``diff[p, 0, f] = diff_ijf`` and ``diff[p, 1, f] = diff_jif`` for ``pairs[p] = (i, j)``.
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    n = len(demonstrations)
+    if len(pairs) and (pairs.min() < 0 or pairs.max() >= n):
+        raise ValueError(f"pairs name demonstrations outside 0 .. {n - 1}")
+    if np.any(pairs[:, 0] == pairs[:, 1]):
+        raise ValueError("a pair must be of two different demonstrations")
+    rows = np.concatenate([pairs[:, 0], pairs[:, 1]])  # entry e: diff[rows[e], cols[e]]
+    cols = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    held = np.unique(rows)
+    compared, _, n_compared = _compared_samples(demonstrations, held, compare_points)
+    counts_of = np.zeros(n, dtype=n_compared.dtype)
+    counts_of[held] = n_compared
+    outputs = {m: demonstrations[m].outputs[i] for m, i in zip(held, compared)}
+    spaces = [{m: demonstrations[m].task_space(framing, velocity_weight)[i] for m, i in zip(held, compared)}
+              for framing in framings]
+    diff = np.zeros((len(rows), len(framings)))
+    order = np.argsort(cols, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(cols[order]) != 0])
+    for entries in np.split(order, starts[1:]) if len(order) else []:
+        j, members = int(cols[entries[0]]), rows[entries]
+        counts = counts_of[members]
+        owner = np.repeat(np.arange(len(members)), counts)
+        column_outputs = np.vstack([outputs[m] for m in members])
+        for f, framing in enumerate(framings):
+            queries = np.vstack([spaces[f][m] for m in members])
+            diff[entries, f] = _mean_nearest_errors(demonstrations[j], framing, velocity_weight, queries,
+                                                    column_outputs, owner, counts)
+    return diff.reshape(2, len(pairs), len(framings)).transpose(1, 0, 2).copy()
+
+
+def extend_pair_differences(
+    demonstrations: Sequence[Demonstration],
+    pairs: np.ndarray,
+    known_pairs: np.ndarray,
+    known: np.ndarray,
+    framings: Sequence[Framing],
+    velocity_weight: float,
+    compare_points: int = 10,
+) -> np.ndarray:
+    """:func:`pair_differences` of ``pairs``, computing only those not among ``known_pairs``.
+
+    After one arrival (:class:`imitlang.learning.candidates.CandidateGraph`) the
+    pairs are mostly those held before, and the new ones are the newcomer's:
+    its cost is that of the new pairs alone.
+
+    Parameters
+    ----------
+    pairs : array of int, shape (n_pairs, 2)
+    known_pairs : array of int, shape (n_known, 2)
+    known : array, shape (n_known, 2, n_framings)
+        :func:`pair_differences` of ``known_pairs``.
+
+    Returns
+    -------
+    diff : array, shape (n_pairs, 2, n_framings)
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    known_pairs = np.asarray(known_pairs, dtype=np.int64).reshape(-1, 2)
+    if len(known) != len(known_pairs):
+        raise ValueError(f"{len(known)} known differences for {len(known_pairs)} known pairs")
+    width = max(len(demonstrations), 1)
+    key, known_key = pairs[:, 0] * width + pairs[:, 1], known_pairs[:, 0] * width + known_pairs[:, 1]
+    sort = np.argsort(known_key)
+    at = np.clip(np.searchsorted(known_key[sort], key), 0, max(len(known_key) - 1, 0))
+    found = (known_key[sort][at] == key) if len(known_key) else np.zeros(len(key), bool)
+    diff = np.zeros((len(pairs), 2, len(framings)))
+    diff[found] = known[sort[at[found]]]
+    diff[~found] = pair_differences(demonstrations, pairs[~found], framings, velocity_weight, compare_points)
     return diff
 
 
