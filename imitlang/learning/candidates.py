@@ -54,7 +54,7 @@ __all__ = ["ALL_PAIRS_UP_TO", "N_NEIGHBOURS", "GRID_POINTS", "GRID_HALF_WIDTH", 
 #: Up to this many demonstrations every pair is a candidate (4,950 pairs).
 ALL_PAIRS_UP_TO = 100
 #: Nearest others by descriptor kept for each demonstration in each framing.
-N_NEIGHBOURS = 10
+N_NEIGHBOURS = 15
 #: Hand positions per side of the descriptor's grid.
 GRID_POINTS = 6
 #: Half the side of the descriptor's grid, in the hand's units (table units; recorded data are brought to
