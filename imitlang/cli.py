@@ -296,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="time the grouping, ILO-GMR, the local fits, DTW and speech against the peers")
     bench.add_argument("--repeat", type=positive_int, default=20, help="repetitions of each timing (default 20)")
-    bench.add_argument("--quick", action="store_true", help="grouping up to 80 demonstrations, no imitlang run")
+    bench.add_argument("--quick", action="store_true", help="grouping up to 400 demonstrations, no imitlang run")
     bench.add_argument("--json", default=None, help="write the numbers here")
     bench.add_argument("--plot", default=None, help="write the log-log plot of grouping time here (PNG)")
     bench.set_defaults(func=cmd_bench)

@@ -10,7 +10,8 @@ from deployment import ENV, ROOT
 
 KEYS = {"grouping_paper2010_ms", "grouping_scaling", "grouping_exponent", "ilogmr_tick_ms", "local_fit_ms",
         "local_fit_vs_gmr_speedup", "local_fit_vs_gmr_error_ratio", "dtw_pair_ms", "dtw_vs_dtaidistance_ratio",
-        "speech_encode_ms", "evaluate_seed_s", "run_seed0_s", "incremental_add_ms", "grouping_ms"}
+        "speech_encode_ms", "evaluate_seed_s", "run_seed0_s", "incremental_add_ms", "grouping_ms", "pairs_add_ms",
+        "pairs_scratch_ms", "pairs_add_vs_scratch", "grouping_exponents", "pairs_exponents"}
 
 
 @pytest.mark.slow
@@ -32,9 +33,18 @@ def test_quick_bench_writes_every_number_and_the_plot(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads(out.read_text())
     assert KEYS <= set(results)
-    assert [r["demos"] for r in results["grouping_scaling"]] == [20, 40, 80]
-    assert all(r["ari"] == 1.0 for r in results["grouping_scaling"])
-    for key in KEYS - {"grouping_scaling", "run_seed0_s"}:
+    rows = results["grouping_scaling"]
+    assert [(r["set"], r["demos"]) for r in rows] == [("paper2010", 20), ("paper2010", 100), ("paper2010", 400),
+                                                     ("random12", 24), ("random12", 96), ("random12", 396)]
+    for r in rows:  # every pair up to 100 demonstrations, a sparse graph above, in less memory than the matrix
+        everyone = r["demos"] * (r["demos"] - 1) // 2
+        assert r["pairs"] == everyone if r["demos"] <= 100 else r["pairs"] < everyone / 5, r
+        assert r["memory_bytes"] < r["dense_memory_bytes"] or r["demos"] <= 100, r
+        assert (r["ms"] is None) == (r["ari"] is None) != (r["predicted_s"] is None), r
+    assert all(r["ari"] == 1.0 for r in rows if r["set"] == "paper2010" and r["ari"] is not None)
+    assert sum(r["ari"] is not None for r in rows) >= 4  # the whole grouping runs at 20 and 100 demonstrations at least
+    for key in KEYS - {"grouping_scaling", "run_seed0_s", "grouping_exponents", "pairs_exponents"}:
         assert results[key] > 0, key
+    assert set(results["pairs_exponents"]) == {"paper2010", "random12"}
     assert "dtaidistance" in done.stdout and "gmr" in done.stdout
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -8,12 +8,34 @@ they come with the ``bench`` and ``dev`` extras.
 
 - ``grouping_paper2010_ms``: :func:`imitlang.learning.grouping.group` (50 steps) on
   paper2010's 20 demonstrations, seed 0, default variant;
-- ``grouping_scaling``: the same with paper2010's tasks and D / 5
-  demonstrations each, ``{"demos", "ms", "ari"}`` per D, and
-  ``grouping_exponent``, the slope of log time against log D;
+- ``grouping_scaling``: one row per data set and size, D = 20, 100, 400 and
+  2,000 (``--quick``: up to 400) demonstrations of two sets, paper2010's tasks
+  (D / 5 each) and one random 12-task set
+  (:func:`imitlang.world.random_scenario.random_scenario`, noise 1, the same
+  tasks at every size, about D / 12 each): ``pairs``, ``candidates_ms`` and
+  ``differences_ms``, the candidate pairs
+  (:func:`imitlang.learning.candidates.candidate_pairs`) and their policy
+  differences (:func:`imitlang.learning.grouping.pair_differences`),
+  ``memory_bytes`` what they hold (``dense_memory_bytes``: the full matrix
+  instead), and ``ms`` and ``ari``, the whole grouping of the default variant
+  (:meth:`imitlang.learning.multitask_learner.Learner.learn`, whatever grouping
+  the variant has) and its adjusted Rand index against the true tasks. The
+  whole grouping runs up to 100 demonstrations, and above when its time
+  extrapolated from the sizes before (the fitted exponent; D^3 from one
+  size) is within :data:`GROUPING_BUDGET_S` (``--quick``:
+  :data:`QUICK_GROUPING_BUDGET_S`); otherwise ``ms`` and ``ari`` are None and
+  ``predicted_s`` says why.
+  ``grouping_exponent`` is the slope of log time against log D of the whole
+  grouping on paper2010's tasks (``grouping_exponents`` of each set;
+  ``pairs_exponents``, of the candidate pairs and their differences above
+  100 demonstrations, where they are not every pair);
 - ``incremental_add_ms`` against ``grouping_ms``: one arrival after 100
   demonstrations (:func:`imitlang.learning.grouping.regroup`) against grouping the
-  101 from scratch;
+  101 from scratch; ``pairs_add_ms`` against ``pairs_scratch_ms``: the same
+  arrival's candidate pairs and differences
+  (:class:`imitlang.learning.candidates.CandidateGraph`,
+  :func:`imitlang.learning.grouping.extend_pair_differences`) against those of
+  the 101 from scratch;
 - ``ilogmr_tick_ms``: one ILO-GMR control step at states of the
   demonstrations (N nearest samples, EM for M Gaussians, GMR);
 - ``local_fit_ms``, ``local_fit_vs_gmr_speedup`` and
@@ -52,15 +74,17 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from imitlang.learning.candidates import ALL_PAIRS_UP_TO, CandidateGraph, candidate_pairs
 from imitlang.learning.gmm import fit_gmm
 from imitlang.learning.gmr import regress
-from imitlang.learning.grouping import group, regroup
+from imitlang.learning.grouping import extend_pair_differences, group, pair_differences, regroup
 from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.speech.dtw import dtw_distance
 from imitlang.speech.hearing import AudioHearing
 from imitlang.speech.prototypes import SpeechEncoder
 from imitlang.speech.sources import WavDirectorySource, make_source
+from imitlang.world.random_scenario import random_scenario
 from imitlang.world.scenario import load_scenario
 
 from .dataset import make_demonstrations
@@ -69,10 +93,14 @@ from .metrics import adjusted_rand_index
 from .oracle import OracleHearing
 from .setup import make_hearing
 
-__all__ = ["run_bench", "median_ms", "SCALING_DEMOS", "QUICK_SCALING_DEMOS"]
+__all__ = ["run_bench", "median_ms", "SCALING_DEMOS", "QUICK_SCALING_DEMOS", "GROUPING_BUDGET_S",
+           "QUICK_GROUPING_BUDGET_S", "scaling_sets", "bench_scaling"]
 
-SCALING_DEMOS = (20, 40, 80, 200, 400)
-QUICK_SCALING_DEMOS = (20, 40, 80)
+SCALING_DEMOS = (20, 100, 400, 2000)
+QUICK_SCALING_DEMOS = (20, 100, 400)
+#: The longest whole grouping of one size the bench starts, in seconds, as extrapolated from the sizes before.
+GROUPING_BUDGET_S = 400.0
+QUICK_GROUPING_BUDGET_S = 30.0
 
 
 def median_ms(fn, repeat: int, warmup: int = 1) -> float:
@@ -96,31 +124,89 @@ def _paper2010(per_task: int | None = None):
 
 
 def _demonstrations(scenario, seed: int = 0):
-
-
     return make_demonstrations(scenario, OracleHearing(scenario.trigger_words), SeedStreams.from_seed(seed))
 
 
-def bench_grouping(scaling: tuple[int, ...], repeat: int, progress) -> dict:
-
-
+def bench_grouping(repeat: int) -> dict:
+    """:func:`imitlang.learning.grouping.group` (50 steps) on paper2010's 20 demonstrations."""
     config = learner_config("default").grouping
     demos, _ = _demonstrations(_paper2010())
-    paper = median_ms(lambda: group(demos, config, np.random.default_rng(0)), repeat)
+    return {"grouping_paper2010_ms": median_ms(lambda: group(demos, config, np.random.default_rng(0)), repeat)}
+
+
+def scaling_sets(seed: int = 0) -> dict:
+    """The data sets of the scaling rows: ``name -> (D -> scenario)``, equal numbers of demonstrations per task."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 12]))
+    random12 = random_scenario(12, rng, 1, 1.0, name="random-12")
+
+    def sized(scenario, d):
+        per_task = max(int(round(d / len(scenario.tasks))), 1)
+        return scenario.model_copy(update={"tasks": [t.model_copy(update={"demonstrations": per_task})
+                                                     for t in scenario.tasks]})
+
+    paper = _paper2010()
+    return {"paper2010": lambda d: sized(paper, d), "random12": lambda d: sized(random12, d)}
+
+
+def _slope(rows: list[dict], key) -> float | None:
+    """Slope of log ``key(row)`` against log D over the rows, None below two."""
+    if len(rows) < 2:
+        return None
+    return float(np.polyfit(np.log([r["demos"] for r in rows]), np.log([key(r) for r in rows]), 1)[0])
+
+
+def _predicted_ms(measured: list[dict], demos: int) -> float:
+    """The whole grouping's time at ``demos``, extrapolated from the sizes measured (0 with none)."""
+    if not measured:
+        return 0.0
+    slope = _slope(measured, lambda r: r["ms"])
+    return measured[-1]["ms"] * (demos / measured[-1]["demos"]) ** (3.0 if slope is None else max(slope, 1.0))
+
+
+def bench_scaling(sizes: tuple[int, ...], budget_s: float, progress, seed: int = 0) -> dict:
+    """The candidate pairs, their policy differences and the whole grouping, at each size of each set."""
+    config = learner_config("default")
+    grouping = config.grouping
     rows = []
-    for d in scaling:
-        demos, plan = _demonstrations(_paper2010(max(d // 5, 1)))
-        result = {}
-
-        def once():
-            result["r"] = group(demos, config, np.random.default_rng(0))
-
-        ms = median_ms(once, repeat if len(demos) <= 40 else 1, warmup=1 if len(demos) <= 80 else 0)
-        ari = float(adjusted_rand_index([t.name for t in plan], result["r"].labels))
-        rows.append({"demos": len(demos), "ms": ms, "ari": ari})
-        progress(f"grouping {len(demos)} demonstrations: {ms:.0f} ms, ARI {ari:.3f}")
-    slope = float(np.polyfit(np.log([r["demos"] for r in rows]), np.log([r["ms"] for r in rows]), 1)[0])
-    return {"grouping_paper2010_ms": paper, "grouping_scaling": rows, "grouping_exponent": slope}
+    for name, scenario_of in scaling_sets(seed).items():
+        measured: list[dict] = []
+        for size in sizes:
+            demos, plan = _demonstrations(scenario_of(size), seed)
+            t = time.perf_counter()
+            pairs = candidate_pairs(demos, grouping.framings, grouping.velocity_weight)
+            candidates = time.perf_counter() - t
+            t = time.perf_counter()
+            diff = pair_differences(demos, pairs, grouping.framings, grouping.velocity_weight, grouping.compare_points)
+            differences = time.perf_counter() - t
+            n = len(demos)
+            row = {"set": name, "demos": n, "pairs": len(pairs), "candidates_ms": 1e3 * candidates,
+                   "differences_ms": 1e3 * differences, "memory_bytes": int(pairs.nbytes + diff.nbytes),
+                   "dense_memory_bytes": 8 * n * n * len(grouping.framings), "ms": None, "ari": None,
+                   "predicted_s": None}
+            text = (f"{name}, {n} demonstrations: {len(pairs)} pairs, {1e3 * candidates:.0f} + "
+                    f"{1e3 * differences:.0f} ms")
+            predicted = _predicted_ms(measured, n)
+            if n <= ALL_PAIRS_UP_TO or predicted <= 1e3 * budget_s:
+                learner = Learner(config, np.random.default_rng(0), seed)
+                for d in demos:
+                    learner.add_demonstration(d)
+                t = time.perf_counter()
+                learner.learn()
+                row["ms"] = 1e3 * (time.perf_counter() - t)
+                row["ari"] = float(adjusted_rand_index([task.name for task in plan], learner.grouping.labels))
+                measured.append(row)
+                text += f"; grouping {row['ms']:.0f} ms, ARI {row['ari']:.3f}"
+            else:
+                row["predicted_s"] = predicted / 1e3
+                text += f"; grouping not run (predicted {predicted / 1e3:.0f} s)"
+            rows.append(row)
+            progress(text)
+    sets = sorted({r["set"] for r in rows}, key=[r["set"] for r in rows].index)
+    grouped = {s: [r for r in rows if r["set"] == s and r["ms"] is not None] for s in sets}
+    return {"grouping_scaling": rows, "grouping_exponent": _slope(grouped.get("paper2010", []), lambda r: r["ms"]),
+            "grouping_exponents": {s: _slope(grouped[s], lambda r: r["ms"]) for s in sets},
+            "pairs_exponents": {s: _slope([r for r in rows if r["set"] == s and r["demos"] > ALL_PAIRS_UP_TO],
+                                          lambda r: r["candidates_ms"] + r["differences_ms"]) for s in sets}}
 
 
 def bench_incremental(n_held: int = 100) -> dict:
@@ -138,6 +224,29 @@ def bench_incremental(n_held: int = 100) -> dict:
     batch = time.perf_counter() - t
     return {"incremental_add_ms": 1e3 * add, "grouping_ms": 1e3 * batch, "incremental_held": n_held,
             "incremental_vs_grouping": add / batch}
+
+
+def bench_incremental_pairs(n_held: int = 100) -> dict:
+    """One arrival after ``n_held`` demonstrations (paper2010's tasks): its candidate pairs and their policy
+    differences (:class:`imitlang.learning.candidates.CandidateGraph`,
+    :func:`imitlang.learning.grouping.extend_pair_differences`), against those of all of them from scratch."""
+    config = learner_config("default").grouping
+    args = (config.framings, config.velocity_weight, config.compare_points)
+    demos, _ = _demonstrations(_paper2010(n_held // 5 + 1))
+    held = demos[:n_held + 1]
+    graph = CandidateGraph(config.framings, config.velocity_weight)
+    for d in held[:-1]:
+        graph.add(d)
+    known_pairs = graph.pairs
+    known = pair_differences(held[:-1], known_pairs, *args)
+    t = time.perf_counter()
+    pairs = graph.add(held[-1])
+    extend_pair_differences(held, pairs, known_pairs, known, *args)
+    add = time.perf_counter() - t
+    t = time.perf_counter()
+    pair_differences(held, candidate_pairs(held, config.framings, config.velocity_weight), *args)
+    scratch = time.perf_counter() - t
+    return {"pairs_add_ms": 1e3 * add, "pairs_scratch_ms": 1e3 * scratch, "pairs_add_vs_scratch": add / scratch}
 
 
 def _learned_paper2010():
@@ -213,7 +322,7 @@ def bench_local_fit(learner, rng: np.random.Generator, n_sets: int) -> dict:
 
 
 #: Recorded speech the bench uses when it is there (the Free Spoken Digit Dataset beside the repository).
-FSDD = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "fsdd" / "recordings"
+FSDD = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "fsdd" / "recordings"
 
 
 def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path | None = None) -> dict:
@@ -275,16 +384,34 @@ def _versions() -> dict:
     return {name: version(name) for name in ("numpy", "scipy", "gmr", "dtaidistance", "librosa", "numba")}
 
 
+def _fmt(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
+
+
 def print_table(r: dict, out=sys.stdout) -> None:
     """The numbers beside their targets (``docs/benchmarks.md``)."""
+    targets = {400: "<= 5 s, ARI >= 0.98", 2000: "<= 60 s, ARI >= 0.98"}
     rows = [
         ("grouping paper2010 (20 demos, 50 steps)", f"{r['grouping_paper2010_ms']:.1f} ms", "<= 15 ms"),
-        *[(f"grouping {s['demos']} demos", f"{s['ms']:.0f} ms, ARI {s['ari']:.3f}",
-           "<= 5 s, ARI >= 0.98" if s["demos"] == 400 else "") for s in r["grouping_scaling"]],
-        ("grouping exponent (log time / log D)", f"{r['grouping_exponent']:.2f}", ""),
+    ]
+    for s in r["grouping_scaling"]:
+        rows.append((f"{s['set']} {s['demos']} demos: candidate pairs + differences",
+                     f"{s['candidates_ms'] + s['differences_ms']:.0f} ms, {s['pairs']} pairs", ""))
+        rows.append(("  their memory (the full matrix)",
+                     f"{s['memory_bytes'] / 2**20:.2f} ({s['dense_memory_bytes'] / 2**20:.2f}) MiB", ""))
+        whole = (f"{s['ms']:.0f} ms, ARI {s['ari']:.3f}" if s["ms"] is not None
+                 else f"not run: ~{s['predicted_s']:.0f} s")
+        rows.append(("  whole grouping (default variant)", whole, targets.get(round(s["demos"], -2), "")))
+    rows += [
+        ("grouping exponent, paper2010 (log time / log D)", _fmt(r["grouping_exponent"]), ""),
+        ("  candidate pairs + differences above 100, " + ", ".join(r["pairs_exponents"]),
+         ", ".join(_fmt(v) for v in r["pairs_exponents"].values()), ""),
         (f"incremental: one arrival after {r['incremental_held']}", f"{r['incremental_add_ms']:.0f} ms", ""),
         (f"  grouping all {r['incremental_held'] + 1} from scratch", f"{r['grouping_ms']:.0f} ms", ""),
         ("  ratio", f"{r['incremental_vs_grouping']:.3f}", "<= 0.1"),
+        ("  its candidate pairs + differences", f"{r['pairs_add_ms']:.1f} ms", ""),
+        ("  those of all from scratch", f"{r['pairs_scratch_ms']:.0f} ms", ""),
+        ("  ratio", f"{r['pairs_add_vs_scratch']:.3f}", ""),
         ("ILO-GMR tick", f"{r['ilogmr_tick_ms']:.3f} ms", "<= 0.2 ms"),
         (f"local fit + GMR, ours (median of {r['local_fit_sets']})", f"{r['local_fit_ms']:.3f} ms", ""),
         ("local fit + GMR, gmr (peer)", f"{r['local_fit_gmr_ms']:.3f} ms", ""),
@@ -305,22 +432,28 @@ def print_table(r: dict, out=sys.stdout) -> None:
     print("versions: " + ", ".join(f"{k} {v}" for k, v in r["versions"].items()), file=out)
 
 
-def plot_scaling(rows: list[dict], exponent: float, path: str | Path) -> None:
-    """Log-log plot of grouping time against the number of demonstrations (PNG)."""
+def plot_scaling(rows: list[dict], path: str | Path) -> None:
+    """Log-log plot of the whole grouping's time and of its candidate pairs and differences, against D (PNG)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    d = np.array([r["demos"] for r in rows], float)
-    ms = np.array([r["ms"] for r in rows], float)
-    fig, ax = plt.subplots(figsize=(5, 3.6), dpi=120)
-    ax.loglog(d, ms / 1e3, "o-", label=f"grouping, 50 steps (slope {exponent:.2f})")
-    ax.axhline(5.0, color="grey", ls="--", lw=0.8, label="target at 400: 5 s")
-    ax.set_xlabel("demonstrations (paper2010's five tasks)")
+    fig, ax = plt.subplots(figsize=(5.6, 3.8), dpi=120)
+    for (name, colour) in zip(sorted({r["set"] for r in rows}), ("C0", "C1", "C2")):
+        mine = [r for r in rows if r["set"] == name]
+        whole = [r for r in mine if r["ms"] is not None]
+        if whole:
+            ax.loglog([r["demos"] for r in whole], [r["ms"] / 1e3 for r in whole], "o-", color=colour,
+                      label=f"{name}: whole grouping")
+        ax.loglog([r["demos"] for r in mine], [(r["candidates_ms"] + r["differences_ms"]) / 1e3 for r in mine],
+                  "s--", color=colour, label=f"{name}: candidate pairs + differences")
+    ax.plot([400], [5.0], "kv", ms=6, label="targets: 5 s at 400, 60 s at 2,000")
+    ax.plot([2000], [60.0], "kv", ms=6)
+    ax.set_xlabel("demonstrations")
     ax.set_ylabel("seconds")
     ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -336,10 +469,12 @@ def run_bench(repeat: int = 20, seed: int = 0, quick: bool = False, json_path: s
 
     results: dict = {"quick": quick, "versions": _versions()}
     progress("grouping")
-    results.update(bench_grouping(QUICK_SCALING_DEMOS if quick else SCALING_DEMOS, 3 if quick else repeat // 4 or 1,
-                                  progress))
+    results.update(bench_grouping(3 if quick else repeat // 4 or 1))
+    results.update(bench_scaling(QUICK_SCALING_DEMOS if quick else SCALING_DEMOS,
+                                 QUICK_GROUPING_BUDGET_S if quick else GROUPING_BUDGET_S, progress, seed))
     progress("incremental grouping: one arrival after 100")
     results.update(bench_incremental())
+    results.update(bench_incremental_pairs())
     learner = _learned_paper2010()
     progress("ILO-GMR and the local fits")
     results.update(bench_ilogmr(learner, rng, 50 if quick else 10 * repeat))
@@ -356,5 +491,5 @@ def run_bench(repeat: int = 20, seed: int = 0, quick: bool = False, json_path: s
     if json_path:
         Path(json_path).write_text(json.dumps(results, indent=2) + "\n")
     if plot_path:
-        plot_scaling(results["grouping_scaling"], results["grouping_exponent"], plot_path)
+        plot_scaling(results["grouping_scaling"], plot_path)
     return results
