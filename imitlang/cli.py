@@ -141,6 +141,10 @@ def cmd_speech_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``imitlang group`` lists the demonstrations whose membership in their own task is below this.
+HESITANT = 0.9
+
+
 def cmd_group(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -175,8 +179,11 @@ def cmd_group(args: argparse.Namespace) -> int:
                                  [config.framings[f].name for f in result.framings])
         recorder.close()
     framings = [config.framings[f].name for f in result.framings]
+    shares = result.memberships[:, result.columns]  # each demonstration's membership in each task found
+    certainty = shares[np.arange(len(demos)), result.labels]
     out = {"file": str(args.file), "variant": args.variant, "demonstrations": len(demos),
            "tasks_found": result.n_tasks, "labels": [int(v) for v in result.labels], "framings": framings,
+           "certainty": [round(float(c), 4) for c in certainty],
            "ari": None if demos.labels is None else adjusted_rand_index(demos.labels, result.labels)}
     print(f"{len(demos)} demonstrations of {args.file}: {result.n_tasks} tasks found"
           + ("" if out["ari"] is None else f", ARI {out['ari']:.3f} against the labels"))
@@ -185,6 +192,14 @@ def cmd_group(args: argparse.Namespace) -> int:
         members = np.flatnonzero(result.labels == t)
         named = [demos.labels[i] for i in members] if demos.labels is not None else members.tolist()
         print(f"{t:>4} {len(members):>7} {framings[t]:>8}  {', '.join(map(str, named))}")
+    hesitant = np.flatnonzero(certainty < HESITANT)
+    print(f"certainty (membership in its own task): median {np.median(certainty):.2f}, lowest {certainty.min():.2f}; "
+          f"{len(hesitant)} below {HESITANT}" + (":" if len(hesitant) else ""))
+    for i in hesitant:
+        other = int(np.argsort(shares[i])[-2]) if result.n_tasks > 1 else result.labels[i]
+        name = f" ({demos.labels[i]})" if demos.labels is not None else ""
+        print(f"  demonstration {i}{name}: task {result.labels[i]} {certainty[i]:.2f}, task {other} "
+              f"{shares[i, other]:.2f}")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=2) + "\n")

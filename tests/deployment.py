@@ -19,10 +19,14 @@ import threading
 import time
 from pathlib import Path
 
+from imitlang.learning.multitask_learner import learner_config
 from imitlang.services.launcher import free_port  # noqa: F401 - the tests' free port is the launcher's
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONUNBUFFERED": "1"}
+_GROUPING = learner_config("default").grouping
+#: The grouping states a run of the default variant records: its tasks found at once, or the dynamics' steps.
+GROUPING_STATES = 1 if _GROUPING.method == "spectral" else _GROUPING.steps + 1
 
 
 def pids_matching(pattern: str) -> list[str]:

@@ -3,8 +3,9 @@
 The set is paper2010's 20 simulated demonstrations (five tasks, three in the
 absolute framing and two in the object's) with oracle speech, over three
 seeds: k-medoids and spectral clustering given the true number of tasks
-find the five tasks and each one's framing, in both variants; ``single``
-is one task of every demonstration.
+find the five tasks and each one's framing, in both variants; the
+membership dynamics and self-tuning spectral clustering find them without
+the count; ``single`` is one task of every demonstration.
 """
 
 import numpy as np
@@ -47,6 +48,19 @@ def test_given_the_true_count_the_baseline_finds_every_task_and_its_framing(meth
             assert frames == {config.framings[f].name}, (method, variant, seed, t)
 
 
+@pytest.mark.parametrize("method", ["dynamics", "self-tuning"])
+def test_the_baselines_that_find_the_count_find_paper2010s_five_tasks(method):
+    """Neither is told the count; both find paper2010's five tasks (the dynamics as the default did before)."""
+    config = learner_config("default").grouping
+    for seed in SEEDS:
+        demos, plan = _demonstrations(seed)
+        result = baseline_grouping(demos, config, method, 99, np.random.default_rng(seed))  # the count is not used
+        truth = np.unique([t.name for t in plan], return_inverse=True)[1]
+        assert result.n_tasks == 5 and adjusted_rand_index(truth, result.labels) == 1.0, (method, seed)
+    if method == "dynamics":
+        assert len(result.history) > 1  # the membership dynamics' steps
+
+
 def test_single_is_one_task_of_every_demonstration():
     config = learner_config("default").grouping
     for seed in SEEDS:
@@ -76,7 +90,7 @@ def test_the_learner_groups_with_a_baseline_given_as_its_grouper():
 
 def test_grouper_is_none_for_the_papers_grouping_and_an_unknown_method_is_refused_naming_it():
     assert grouper("grouping", 5) is None
-    assert set(METHODS) == {"grouping", "kmedoids", "spectral", "single"}
+    assert set(METHODS) == {"grouping", "dynamics", "self-tuning", "kmedoids", "spectral", "single"}
     demos, _ = _demonstrations(0)
     with pytest.raises(ValueError, match="unknown grouping method 'best'"):
         grouper("best", 5)

@@ -14,7 +14,7 @@ import sys
 import time
 import warnings
 
-from deployment import ENV, ROOT, free_port
+from deployment import ENV, GROUPING_STATES, ROOT, free_port
 
 RERUN = os.path.join(os.path.dirname(sys.executable), "rerun")
 
@@ -56,7 +56,7 @@ def test_a_run_streams_live_to_a_rerun_server(tmp_path, scenario_file):
         deadline = time.monotonic() + 240
         while run.poll() is None and time.monotonic() < deadline:
             steps, episodes = _arrived(live)
-            if steps >= set(range(51)) and "/episodes/ep_000/path" in episodes:
+            if steps >= set(range(GROUPING_STATES)) and "/episodes/ep_000/path" in episodes:
                 seen_while_running = (steps, episodes)
                 break
             time.sleep(0.5)

@@ -118,28 +118,39 @@ def test_bad_files_are_refused_with_their_name(tmp_path, capsys):
         assert name in err and message in err and len(err.splitlines()) == 1, err
 
 
-def test_group_writes_its_json_and_its_recording(tmp_path, capsys):
+@pytest.mark.parametrize("variant, states", [("default", 1), ("paper", 51)])
+def test_group_writes_its_json_and_its_recording(tmp_path, capsys, variant, states):
+    """Every grouping state is recorded: the default's one (its tasks found at once), the paper's 50 steps."""
     from rerun.chunk import RrdReader
 
     rng = np.random.default_rng(2)
     paths, labels = _strokes(rng, 2)
     path = _npz(tmp_path / "d.npz", paths, labels)
     out, rrd = tmp_path / "out.json", tmp_path / "g.rrd"
-    assert main(["group", str(path), "--json", str(out), "--record", str(rrd)]) == 0
+    assert main(["group", str(path), "--variant", variant, "--json", str(out), "--record", str(rrd)]) == 0
     result = json.loads(out.read_text())
-    assert result["tasks_found"] == 3 and result["ari"] == 1.0 and len(result["labels"]) == len(paths)
-    assert result["framings"] == ["absolute"] * 3  # no objects: the hand alone
+    found = result["tasks_found"]
+    assert len(result["labels"]) == len(paths) and set(result["labels"]) == set(range(found))
+    if variant == "default":  # the paper's dynamics splits some of these pairs of takes (its own tests hold it)
+        assert found == 3 and result["ari"] == 1.0
+    assert result["framings"] == ["absolute"] * found  # no objects: the hand alone
+    certainty = np.array(result["certainty"])  # each demonstration's membership in its own task
+    assert certainty.shape == (len(paths),) and np.all((certainty > 0) & (certainty <= 1))
+    if variant == "default":  # three shapes, two clean takes each: no demonstration in doubt
+        assert certainty.min() > 0.9
     steps = set()
     for chunk in RrdReader(str(rrd)).stream():
         if chunk.entity_path == "/grouping/memberships":
             batch = chunk.to_record_batch()
             steps.update(batch.column(batch.schema.names.index("grouping_step")).to_pylist())
-    assert steps == set(range(51))
-    assert "3 tasks found" in capsys.readouterr().out
+    assert steps == set(range(states))
+    printed = capsys.readouterr().out
+    assert f"{found} tasks found" in printed and f"lowest {certainty.min():.2f}" in printed
     from imitlang.io.recording import load
 
     loaded = load(rrd)  # the same, read back as data
-    assert loaded.memberships.shape == (51, len(paths), len(paths))
+    columns = found if variant == "default" else len(paths)  # the tasks found, or the paper's candidate tasks
+    assert loaded.memberships.shape == (states, len(paths), columns)
     assert loaded.labels.tolist() == result["labels"] and loaded.framings == result["framings"]
     assert loaded.episodes == [] and loaded.arrivals == {}
 
@@ -156,8 +167,9 @@ def test_an_incremental_grouping_is_recorded_arrival_by_arrival(tmp_path):
     assert result["ari"] == 1.0
     loaded = load(rrd)
     assert sorted(loaded.arrivals) == list(range(2, len(paths) + 1))  # one grouping per arrival
-    for arrival, memberships in loaded.arrivals.items():
-        assert memberships.shape[1:] == (arrival, arrival) and len(memberships) >= 2
+    for arrival, memberships in loaded.arrivals.items():  # each arrival's grouping states, its tasks found
+        assert memberships.shape[1] == arrival and len(memberships) >= 1
+        np.testing.assert_allclose(memberships[-1].sum(axis=1), 1.0)
     assert loaded.labels.tolist() == result["labels"]
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from imitlang.evaluation.dataset import make_demonstrations, make_scenes
 from imitlang.evaluation.oracle import OracleHearing
-from imitlang.evaluation.report import MEMBERSHIP_STEPS, format_summary, summary
+from imitlang.evaluation.report import format_summary, summary
 from imitlang.evaluation.scoring import majority_labels, score_episode
 from imitlang.io.recording import Recorder, load
 from imitlang.learning.multitask_learner import Learner, learner_config
@@ -85,7 +85,7 @@ def test_the_summary_holds_the_grouping_and_the_episodes_recorded(recorded):
     path, truth = recorded
     s = summary(load(path))
     assert s["demonstrations"] == truth["demonstrations"] == 20
-    assert s["grouping_steps"] == truth["steps"] > max(MEMBERSHIP_STEPS)
+    assert s["grouping_steps"] == truth["steps"]
     assert s["tasks_found"] == 5 and s["labels"] == truth["labels"] and s["framings"] == truth["framings"]
     assert 0.9 <= s["certain_fraction"] <= 1.0  # seed 0 settles (the grouping's own test checks the rule)
     assert [e["episode"] for e in s["episodes"]] == truth["episodes"]

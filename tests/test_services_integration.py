@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from deployment import GROUPING_STATES
 
 from imitlang.evaluation.records import RunRecord, read_json
 
@@ -93,10 +94,10 @@ def test_recording_holds_every_grouping_step_and_episode(run):
             for e in set(eps):  # each episode also has a timeline of its own
                 own = batch.column(names.index(f"episode_{e:02d}")).to_pylist()
                 assert [t for t, ep in zip(own, eps) if ep == e] == [t for t, ep in zip(tks, eps) if ep == e]
-    assert steps == set(range(51))
+    assert steps == set(range(GROUPING_STATES))  # every state of the grouping
     for path in ("/grouping/tension", "/grouping/mass", "/grouping/framing_absolute/demos",
                  "/grouping/framing_object/demos"):
-        assert rows[path] >= 51, path
+        assert rows[path] >= GROUPING_STATES, path
     for e in record.episodes:
         n = e.episode
         assert ticks[n] == set(range(e.ticks)), n
@@ -211,7 +212,8 @@ def test_the_recording_read_back_holds_what_the_results_say(run):
     assert len(loaded.framings) == record.tasks_found
     for task in record.tasks:
         assert loaded.framings[task.found_task] == task.framing
-    assert loaded.memberships.shape[0] == 51 and abs(loaded.certainty()[-1] - record.certain_fraction) < 1e-3
+    assert loaded.memberships.shape[0] == GROUPING_STATES
+    assert abs(loaded.certainty()[-1] - record.certain_fraction) < 1e-3
     assert [e.episode for e in loaded.episodes] == [e.episode for e in record.episodes]
     for got, want in zip(loaded.episodes, record.episodes):
         assert len(got.path) - 1 == want.ticks

@@ -70,7 +70,7 @@ from sklearn.cluster import spectral_clustering
 from sklearn.metrics import adjusted_rand_score
 
 from imitlang.evaluation.options import parse_seeds
-from imitlang.numerics.clustering import _kmeans_rows, spectral_clusters
+from imitlang.numerics.clustering import kmeans_rows, spectral_clusters
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.speech.dtw import pairwise_dtw
 from imitlang.speech.prototypes import SpeechEncoder
@@ -157,7 +157,7 @@ def affinity_check(affinity, labels, k, rng, n_restarts):
     _, vectors = np.linalg.eigh(affinity / np.sqrt(np.outer(degree, degree)))
     u = vectors[:, -k:]
     u = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-    raw = _kmeans_rows(u, k, rng, n_restarts)
+    raw = kmeans_rows(u, k, rng, n_restarts)
     pairs = set(zip(raw.tolist(), np.asarray(labels).tolist()))
     return len(pairs) == len(set(raw.tolist())) == len(set(np.asarray(labels).tolist()))
 

@@ -1,5 +1,12 @@
 """Baselines for the grouping (II-C), on the same policy differences, for ``--method``.
 
+* ``dynamics``: the membership dynamics of II-C with the variant's other
+  settings (the default variant's grouping before its tasks were found
+  as clusters, :mod:`imitlang.learning.task_clustering`), mean differences;
+* ``self-tuning``: self-tuning spectral clustering of the policy distances
+  alone (mean differences, no context), K in 3..7 and the count by the
+  largest eigengap (Zelnik-Manor and Perona 2004), the first experiment
+  that led to the default's grouping; neither is given the number of tasks;
 * ``kmedoids``: k-medoids of the demonstrations' policy-difference matrix
   (the project's :func:`imitlang.numerics.clustering.kmedoids`), given the true
   number of tasks;
@@ -23,12 +30,14 @@ References
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 import numpy as np
 
 from imitlang.learning.demonstration import Demonstration
-from imitlang.learning.grouping import GroupingResult, policy_differences, task_framings
+from imitlang.learning.grouping import GroupingResult, group, policy_differences, task_framings
+from imitlang.learning.task_clustering import policy_distances, spectral_tasks
 from imitlang.numerics.clustering import kmedoids
 
 from .options import GROUPING_METHODS
@@ -51,16 +60,22 @@ def baseline_grouping(
     n_tasks: int,
     rng: np.random.Generator,
 ):
-    """Group by a baseline ``method`` (module docstring) into ``n_tasks`` tasks.
+    """Group by a baseline ``method`` (module docstring); ``n_tasks`` tasks for those given the count.
 
     Returns
     -------
     result : GroupingResult
-        One-hot memberships (one column per task), no history.
+        The dynamics' own; for the others, one-hot memberships (one column per task) and no history.
     """
-    diff = policy_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points)
+    if method == "dynamics":
+        return group(demonstrations, dataclasses.replace(config, method="dynamics", difference="mean"), rng)
+    statistic = "mean" if method == "self-tuning" else config.difference
+    diff = policy_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points,
+                              statistic)
     n = len(demonstrations)
-    if method == "single":
+    if method == "self-tuning":
+        labels = spectral_tasks(policy_distances(diff), None, (3, 4, 5, 6, 7)).labels
+    elif method == "single":
         labels = np.zeros(n, dtype=int)
     elif method == "kmedoids":
         _, labels, _ = kmedoids(_distances(diff), min(n_tasks, n), rng=rng)
@@ -83,8 +98,8 @@ def baseline_grouping(
 def grouper(method: str, n_tasks: int):
     """The learner's ``grouper`` for ``method`` (:meth:`imitlang.learning.multitask_learner.Learner.learn`).
 
-    None for ``"grouping"``, the paper's own; otherwise a baseline given the
-    true number of tasks ``n_tasks``.
+    None for ``"grouping"``, the variant's own; otherwise a baseline, given the
+    true number of tasks ``n_tasks`` where it needs one.
     """
     if method == "grouping":
         return None

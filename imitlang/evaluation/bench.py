@@ -176,7 +176,8 @@ def bench_scaling(sizes: tuple[int, ...], budget_s: float, progress, seed: int =
             pairs = candidate_pairs(demos, grouping.framings, grouping.velocity_weight)
             candidates = time.perf_counter() - t
             t = time.perf_counter()
-            diff = pair_differences(demos, pairs, grouping.framings, grouping.velocity_weight, grouping.compare_points)
+            diff = pair_differences(demos, pairs, grouping.framings, grouping.velocity_weight, grouping.compare_points,
+                                    grouping.difference)
             differences = time.perf_counter() - t
             n = len(demos)
             row = {"set": name, "demos": n, "pairs": len(pairs), "candidates_ms": 1e3 * candidates,

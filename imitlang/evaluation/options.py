@@ -14,7 +14,7 @@ __all__ = ["parse_seeds", "parse_floats", "non_negative_int", "positive_int", "n
            "add_experiment_options", "split_list", "GROUPING_METHODS"]
 
 #: How ``evaluate --method`` groups: the paper's grouping, or a baseline of :mod:`imitlang.evaluation.baselines`.
-GROUPING_METHODS = ("grouping", "kmedoids", "spectral", "single")
+GROUPING_METHODS = ("grouping", "dynamics", "self-tuning", "kmedoids", "spectral", "single")
 
 
 def parse_seeds(text: str) -> list[int]:

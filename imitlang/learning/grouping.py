@@ -36,8 +36,18 @@ import numpy as np
 
 from imitlang.numerics.neighbours import nearest_neighbours
 
-from .demonstration import Demonstration
+from .candidates import ALL_PAIRS_UP_TO, all_pairs, candidate_pairs
+from .demonstration import CONTEXT_CHANNELS, Demonstration
 from .framing import FRAMINGS, Framing
+from .task_clustering import (
+    affinity_memberships,
+    context_distances,
+    numbered_by_first,
+    policy_distances,
+    propagate_tasks,
+    spectral_tasks,
+    task_affinity,
+)
 
 __all__ = [
     "GroupingConfig",
@@ -45,6 +55,7 @@ __all__ = [
     "GroupingResult",
     "policy_differences",
     "pair_differences",
+    "candidate_differences",
     "extend_pair_differences",
     "initial_memberships",
     "warm_start",
@@ -110,6 +121,17 @@ class GroupingConfig:
         50 steps, the floor 0.0001 and the 0.5 mixing of II-C. The floor is
         applied at every renormalisation ("as soon as all the values m_it are
         changed the probabilities ... are re-normalized"): five per step.
+    method : {"dynamics", "spectral"}
+        How the memberships are found: the membership dynamics of II-C (as
+        printed), or the tasks as the blocks of the demonstrations' policy
+        and context affinities (:mod:`imitlang.learning.task_clustering`),
+        which uses ``neighbourhoods`` and ``context_floor`` and none of the
+        dynamics' parameters.
+    difference : {"mean", "median"}
+        The statistic of ``diff_mnf`` over the compared samples
+        (:func:`policy_differences`; the mean as printed).
+    neighbourhoods, context_floor : tuple of int, float
+        Of the spectral grouping (:func:`imitlang.learning.task_clustering.spectral_tasks`).
     """
 
     framings: tuple[Framing, ...] = FRAMINGS
@@ -124,6 +146,10 @@ class GroupingConfig:
     floor: float = 1e-4
     mix: float = 0.5
     arrival_steps: int = 5
+    method: Literal["dynamics", "spectral"] = "dynamics"
+    difference: Literal["mean", "median"] = "mean"
+    neighbourhoods: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7)
+    context_floor: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -199,13 +225,19 @@ def policy_differences(
     framings: Sequence[Framing],
     velocity_weight: float,
     compare_points: int = 10,
+    statistic: str = "mean",
 ) -> np.ndarray:
     """Policy differences ``diff_mnf`` between demonstrations, per framing (II-C).
 
     For each framing, ``compare_points`` samples of ``m`` are matched to their
     nearest samples of ``n`` in that framing's task space, and ``diff_mnf`` is
-    the mean squared difference of their policy outputs. The compared points
-    of every ``m`` are looked up in ``n`` in one query of ``n``'s KD-tree.
+    the mean squared difference of their policy outputs (as printed), or with
+    ``statistic="median"`` its median: the difference of the part the two
+    demonstrations share, which a stretch of ``m`` with no counterpart in
+    ``n`` (an approach from another side, the part of an open stroke ``n``
+    did not draw) does not raise as long as it is less than half of ``m``.
+    The compared points of every ``m`` are looked up in ``n`` in one query of
+    ``n``'s KD-tree.
 
     Returns
     -------
@@ -213,7 +245,8 @@ def policy_differences(
         Zero on the diagonal.
     """
     n = len(demonstrations)
-    return _differences(demonstrations, framings, velocity_weight, compare_points, np.arange(n), np.arange(n))
+    return _differences(demonstrations, framings, velocity_weight, compare_points, np.arange(n), np.arange(n),
+                        statistic)
 
 
 def _compared_samples(demonstrations, rows, compare_points):
@@ -224,17 +257,25 @@ def _compared_samples(demonstrations, rows, compare_points):
     return compared, owner, np.bincount(owner, minlength=len(rows))
 
 
-def _mean_nearest_errors(demo: Demonstration, framing: Framing, velocity_weight: float, queries: np.ndarray,
-                         outputs: np.ndarray, owner: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """``diff_mnf`` of the demonstrations ``m`` that own the queries against ``n = demo`` (II-C): the mean,
-    over each owner's compared samples, of the squared difference between its outputs and those of
-    ``demo``'s nearest samples in the framing's task space, shape (len(counts),)."""
+def _nearest_errors(demo: Demonstration, framing: Framing, velocity_weight: float, queries: np.ndarray,
+                    outputs: np.ndarray, owner: np.ndarray, counts: np.ndarray, statistic: str = "mean") -> np.ndarray:
+    """``diff_mnf`` of the demonstrations ``m`` that own the queries against ``n = demo`` (II-C): the mean
+    (or the median, ``statistic``), over each owner's compared samples, of the squared difference between
+    its outputs and those of ``demo``'s nearest samples in the framing's task space, shape (len(counts),)."""
     nearest = nearest_neighbours(demo.task_space_tree(framing, velocity_weight), queries)[:, 0]
     squared = np.sum((outputs - demo.outputs[nearest]) ** 2, axis=1)
-    return np.bincount(owner, weights=squared, minlength=len(counts)) / counts
+    if statistic == "mean":
+        return np.bincount(owner, weights=squared, minlength=len(counts)) / counts
+    if statistic != "median":
+        raise ValueError(f"unknown difference statistic {statistic!r}; known: 'mean', 'median'")
+    padded = np.full((len(counts), int(counts.max()) if len(counts) else 0), np.nan)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    padded[owner, np.arange(len(owner)) - starts[owner]] = squared
+    return np.nanmedian(padded, axis=1)
 
 
-def _differences(demonstrations, framings, velocity_weight, compare_points, rows, cols) -> np.ndarray:
+def _differences(demonstrations, framings, velocity_weight, compare_points, rows, cols,
+                 statistic: str = "mean") -> np.ndarray:
     """``diff[rows][:, cols]`` of :func:`policy_differences`, each entry computed as there, shape
     (len(rows), len(cols), n_framings)."""
     compared, owner, counts = _compared_samples(demonstrations, rows, compare_points)
@@ -243,8 +284,8 @@ def _differences(demonstrations, framings, velocity_weight, compare_points, rows
     for f, framing in enumerate(framings):
         queries = np.vstack([demonstrations[m].task_space(framing, velocity_weight)[i] for m, i in zip(rows, compared)])
         for k, j in enumerate(cols):
-            diff[:, k, f] = _mean_nearest_errors(demonstrations[j], framing, velocity_weight, queries, outputs, owner,
-                                                 counts)
+            diff[:, k, f] = _nearest_errors(demonstrations[j], framing, velocity_weight, queries, outputs, owner,
+                                            counts, statistic)
         diff[np.asarray(rows)[:, None] == np.asarray(cols)[None, :], f] = 0.0
     return diff
 
@@ -255,11 +296,12 @@ def pair_differences(
     framings: Sequence[Framing],
     velocity_weight: float,
     compare_points: int = 10,
+    statistic: str = "mean",
 ) -> np.ndarray:
     """The policy differences ``diff_mnf`` of the given pairs only, both ways (II-C).
 
     Each entry is computed as :func:`policy_differences` computes it (the same
-    look-up, :func:`_mean_nearest_errors`): the compared samples of every
+    look-up, :func:`_nearest_errors`): the compared samples of every
     demonstration paired with ``n`` are looked up in ``n``'s KD-tree in one
     query. Memory: the result, ``16 n_pairs n_framings`` bytes, and one
     column's queries at a time; no (n_demos, n_demos) array.
@@ -303,8 +345,8 @@ def pair_differences(
         column_outputs = np.vstack([outputs[m] for m in members])
         for f, framing in enumerate(framings):
             queries = np.vstack([spaces[f][m] for m in members])
-            diff[entries, f] = _mean_nearest_errors(demonstrations[j], framing, velocity_weight, queries,
-                                                    column_outputs, owner, counts)
+            diff[entries, f] = _nearest_errors(demonstrations[j], framing, velocity_weight, queries,
+                                               column_outputs, owner, counts, statistic)
     return diff.reshape(2, len(pairs), len(framings)).transpose(1, 0, 2).copy()
 
 
@@ -316,6 +358,7 @@ def extend_pair_differences(
     framings: Sequence[Framing],
     velocity_weight: float,
     compare_points: int = 10,
+    statistic: str = "mean",
 ) -> np.ndarray:
     """:func:`pair_differences` of ``pairs``, computing only those not among ``known_pairs``.
 
@@ -345,12 +388,48 @@ def extend_pair_differences(
     found = (known_key[sort][at] == key) if len(known_key) else np.zeros(len(key), bool)
     diff = np.zeros((len(pairs), 2, len(framings)))
     diff[found] = known[sort[at[found]]]
-    diff[~found] = pair_differences(demonstrations, pairs[~found], framings, velocity_weight, compare_points)
+    diff[~found] = pair_differences(demonstrations, pairs[~found], framings, velocity_weight, compare_points,
+                                    statistic)
+    return diff
+
+
+def candidate_differences(
+    demonstrations: Sequence[Demonstration],
+    framings: Sequence[Framing],
+    velocity_weight: float,
+    compare_points: int = 10,
+    statistic: str = "mean",
+    all_pairs_up_to: int = ALL_PAIRS_UP_TO,
+) -> np.ndarray:
+    """:func:`policy_differences` of the candidate pairs only, infinite for the pairs not compared.
+
+    Up to ``all_pairs_up_to`` demonstrations every pair is compared and the
+    result is :func:`policy_differences`'; above, only the candidate pairs
+    (:func:`imitlang.learning.candidates.candidate_pairs`), each entry as
+    there (:func:`pair_differences`), so that the cost grows with the
+    number of pairs, about ``D n_neighbours n_framings``, and not with
+    ``D^2``. The others are ``inf``: never a task's neighbour. Memory:
+    the result, ``8 D^2 n_framings`` bytes.
+
+    Returns
+    -------
+    diff : array, shape (n_demos, n_demos, n_framings)
+        Zero on the diagonal.
+    """
+    n = len(demonstrations)
+    if n <= all_pairs_up_to:
+        return policy_differences(demonstrations, framings, velocity_weight, compare_points, statistic)
+    pairs = candidate_pairs(demonstrations, framings, velocity_weight, all_pairs_up_to=all_pairs_up_to)
+    both = pair_differences(demonstrations, pairs, framings, velocity_weight, compare_points, statistic)
+    diff = np.full((n, n, len(framings)), np.inf)
+    diff[pairs[:, 0], pairs[:, 1]] = both[:, 0]
+    diff[pairs[:, 1], pairs[:, 0]] = both[:, 1]
+    diff[np.arange(n), np.arange(n)] = 0.0
     return diff
 
 
 def extend_differences(demonstrations: Sequence[Demonstration], diff: np.ndarray, framings: Sequence[Framing],
-                       velocity_weight: float, compare_points: int = 10) -> np.ndarray:
+                       velocity_weight: float, compare_points: int = 10, statistic: str = "mean") -> np.ndarray:
     """:func:`policy_differences` of all ``demonstrations`` from those of all but the last (``diff``).
 
     Only the newcomer's row and column are computed, each entry as
@@ -368,8 +447,10 @@ def extend_differences(demonstrations: Sequence[Demonstration], diff: np.ndarray
     out = np.zeros((n, n, len(framings)))
     out[:n - 1, :n - 1] = diff
     everyone, newcomer = np.arange(n), np.array([n - 1])
-    out[n - 1:, :] = _differences(demonstrations, framings, velocity_weight, compare_points, newcomer, everyone)
-    out[:, n - 1:] = _differences(demonstrations, framings, velocity_weight, compare_points, everyone, newcomer)
+    out[n - 1:, :] = _differences(demonstrations, framings, velocity_weight, compare_points, newcomer, everyone,
+                                  statistic)
+    out[:, n - 1:] = _differences(demonstrations, framings, velocity_weight, compare_points, everyone, newcomer,
+                                  statistic)
     return out
 
 
@@ -645,7 +726,7 @@ def task_framings(memberships: np.ndarray, diff: np.ndarray, columns: np.ndarray
     framings : array of int, shape (n_tasks,)
     """
     m = memberships[:, columns]  # (n_demos, n_tasks)
-    off = diff.copy()
+    off = np.where(np.isfinite(diff), diff, 0.0)  # pairs not compared (candidate_differences) count in no framing
     n = len(diff)
     off[np.arange(n), np.arange(n), :] = 0.0
     cost = np.einsum("mt,mnf,nt->tf", m, off, m)
@@ -785,9 +866,17 @@ def group(
     if n < 2:
         raise ValueError(f"grouping needs at least 2 demonstrations, got {n}")
     n_candidates = (n if n_candidates is None else n_candidates) if start is None else start.shape[1]
-    diff = differences if differences is not None else policy_differences(
-        demonstrations, config.framings, config.velocity_weight, config.compare_points)
+    if differences is not None:
+        diff = differences
+    elif config.method == "spectral":  # the candidate pairs only: it needs each demonstration's near others
+        diff = candidate_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points,
+                                     config.difference)
+    else:  # the dynamics compares every pair (II-C)
+        diff = policy_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points,
+                                  config.difference)
     preference = framing_preference(diff, config.preference)
+    if config.method == "spectral":
+        return _spectral_grouping(demonstrations, diff, preference, config, observer)
     m = initial_memberships(n, n_candidates, config.floor, rng) if start is None else start
     history = [GroupingState(0, m, np.zeros(n_candidates), m.sum(axis=0), preference)]
     if observer is not None:
@@ -808,6 +897,44 @@ def group(
     return GroupingResult(m, columns, labels, task_framings(weights, diff, np.arange(len(columns))), diff, history)
 
 
+
+
+def _spectral_grouping(demonstrations, diff, preference, config, observer) -> GroupingResult:
+    """:func:`group` with ``method="spectral"``: one state, the tasks found
+    (:func:`imitlang.learning.task_clustering.spectral_tasks`).
+
+    Above :data:`imitlang.learning.candidates.ALL_PAIRS_UP_TO` demonstrations
+    the tasks are found on a sample of that many (every pair of it compared,
+    drawn from a fixed seed), and every other demonstration joins the task of
+    the grouped one it is nearest to through the compared pairs
+    (:func:`imitlang.learning.task_clustering.propagate_tasks`).
+    """
+    n = len(demonstrations)
+    context = context_distances(np.array([d.context for d in demonstrations]), CONTEXT_CHANNELS)
+    if n <= ALL_PAIRS_UP_TO:
+        clusters = spectral_tasks(policy_distances(diff), context, config.neighbourhoods, config.context_floor)
+        labels, m = clusters.labels, clusters.memberships
+    else:
+        sample = np.sort(np.random.default_rng(0).choice(n, ALL_PAIRS_UP_TO, replace=False))
+        pairs = sample[all_pairs(len(sample))]
+        missing = pairs[~np.isfinite(diff[pairs[:, 0], pairs[:, 1], 0])]
+        if len(missing):
+            diff = diff.copy()
+            both = pair_differences(demonstrations, missing, config.framings, config.velocity_weight,
+                                    config.compare_points, config.difference)
+            diff[missing[:, 0], missing[:, 1]], diff[missing[:, 1], missing[:, 0]] = both[:, 0], both[:, 1]
+        policy = policy_distances(diff)
+        within = np.ix_(sample, sample)
+        clusters = spectral_tasks(policy[within], None if context is None else context[within],
+                                  config.neighbourhoods, config.context_floor)
+        labels = numbered_by_first(propagate_tasks(policy, sample, clusters.labels))
+        m = affinity_memberships(task_affinity(policy, context, clusters.neighbourhood, config.context_floor), labels)
+    n_tasks = m.shape[1]
+    history = [GroupingState(0, m, np.zeros(n_tasks), m.sum(axis=0), preference)]
+    if observer is not None:
+        observer(history[-1])
+    return GroupingResult(m, np.arange(n_tasks), labels, task_framings(np.eye(n_tasks)[labels], diff,
+                                                                       np.arange(n_tasks)), diff, history)
 
 
 def regroup(
@@ -839,7 +966,9 @@ def regroup(
         raise ValueError(f"the previous grouping holds {previous.memberships.shape[0]} demonstrations, "
                          f"not the {n - 1} before the newcomer")
     diff = extend_differences(demonstrations, previous.differences, config.framings, config.velocity_weight,
-                              config.compare_points)
+                              config.compare_points, config.difference)
+    if config.method == "spectral":  # a function of the demonstrations alone: no start to carry over
+        return group(demonstrations, config, rng, observer, differences=diff)
     return group(demonstrations, config, rng, observer, start=warm_start(previous.memberships, config.floor, rng),
                  differences=diff, settle=min(config.arrival_steps, config.steps))
 

@@ -115,6 +115,8 @@ VARIANTS: dict[str, LearnerConfig] = {
             push="inverted",
             framing_weight=3.8,
             join_fragments=True,
+            method="spectral",
+            difference="median",
         ),
         regions="shared",
         speech_background=True,

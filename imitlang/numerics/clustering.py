@@ -20,13 +20,15 @@ References
    and an algorithm. NIPS 14.
 .. [3] Zelnik-Manor, L., Perona, P. (2004). Self-tuning spectral clustering.
    NIPS 17.
+.. [4] Arthur, D., Vassilvitskii, S. (2007). k-means++: the advantages of
+   careful seeding. SODA.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["kmedoids", "spectral_clusters"]
+__all__ = ["kmedoids", "kmeans_rows", "spectral_clusters"]
 
 
 def _check_distances(distances, k):
@@ -116,12 +118,46 @@ def kmedoids(distances, k=3, *, rng, n_restarts=10, max_iter=100):
     return medoids[order], relabel[labels], cost
 
 
-def _kmeans_rows(u, k, rng, n_restarts, max_iter=100):
-    """Plain k-means on the rows of ``u`` (spectral embedding); lowest inertia wins."""
+def _plusplus_rows(u, k, rng):
+    """k-means++ seeding (Arthur and Vassilvitskii 2007): each next centre a row drawn with probability
+    proportional to its squared distance from the nearest centre so far."""
+    centres = [int(rng.integers(len(u)))]
+    nearest = ((u - u[centres[0]]) ** 2).sum(-1)
+    for _ in range(1, k):
+        total = nearest.sum()
+        pick = int(rng.choice(len(u), p=nearest / total)) if total > 0 else int(rng.integers(len(u)))
+        centres.append(pick)
+        nearest = np.minimum(nearest, ((u - u[pick]) ** 2).sum(-1))
+    return u[centres]
+
+
+def kmeans_rows(u, k, rng, n_restarts, max_iter=100, init="rows"):
+    """Plain k-means (Lloyd) on the rows of ``u``, a spectral embedding; the lowest inertia of the restarts wins.
+
+    Each restart starts from ``k`` distinct rows drawn from ``rng``
+    (``init="rows"``) or from k-means++ seeding (``init="plusplus"``); an
+    emptied cluster takes the row farthest from its centre. NumPy alone: no thread
+    pool, so that it runs the same in a forked worker (scikit-learn's OpenMP
+    k-means can hang in a child forked after the parent used it).
+
+    Parameters
+    ----------
+    u : array, shape (n, n_dims)
+    k : int
+        At most ``n``.
+    rng : numpy.random.Generator
+    n_restarts : int
+    max_iter : int
+    init : {"rows", "plusplus"}
+
+    Returns
+    -------
+    labels : array of int, shape (n,)
+    """
     best = None
     n = u.shape[0]
     for _ in range(max(1, n_restarts)):
-        centres = u[rng.choice(n, k, replace=False)]
+        centres = u[rng.choice(n, k, replace=False)] if init == "rows" else _plusplus_rows(u, k, rng)
         labels = np.full(n, -1)
         for _ in range(max_iter):
             new = np.argmin(((u[:, None, :] - centres[None]) ** 2).sum(-1), axis=1)
@@ -204,7 +240,7 @@ def spectral_clusters(distances, k=3, *, rng, n_neighbors=10, n_restarts=10):
         _, vectors = np.linalg.eigh(lap)
         u = vectors[:, -k:]
         u = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-        labels = _kmeans_rows(u, k, rng, n_restarts)
+        labels = kmeans_rows(u, k, rng, n_restarts)
     medoids = np.empty(k, dtype=int)
     for c in range(k):
         members = np.flatnonzero(labels == c)
