@@ -190,8 +190,8 @@ def test_a_person_teaches_two_tasks_in_the_browser(tmp_path):
     # the recording holds one regrouping per demonstration from the second, and the two episodes
     run = load(out / "taught.rrd")
     assert sorted(run.arrivals) == [2, 3, 4, 5, 6]
-    assert all(run.arrivals[n].shape[1:] == (n, n) for n in run.arrivals)
-    assert run.memberships.shape[1:] == (6, 6) and list(run.labels) == labels
+    assert all(run.arrivals[n].shape[1] == n for n in run.arrivals)  # each regrouping's memberships of all held
+    assert run.memberships.shape[1] == 6 and list(run.labels) == labels
     assert [e.episode for e in run.episodes] == [0, 1]
     assert [e.selected_task for e in run.episodes] == [labels[0], labels[3]]
     assert all(len(e.path) > 100 for e in run.episodes)

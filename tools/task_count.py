@@ -26,6 +26,7 @@ sets found with too many (splits) and too few (merges) tasks.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import sys
 import time
@@ -39,7 +40,7 @@ from imitlang.evaluation.metrics import adjusted_rand_index
 from imitlang.evaluation.oracle import OracleHearing
 from imitlang.evaluation.sweep import Run
 from imitlang.learning.demonstration import CONTEXT_CHANNELS
-from imitlang.learning.grouping import policy_differences
+from imitlang.learning.grouping import group, policy_differences
 from imitlang.learning.multitask_learner import learner_config
 from imitlang.learning.task_clustering import context_distances, policy_distances, spectral_tasks
 from imitlang.numerics.seeds import SeedStreams
@@ -94,10 +95,17 @@ def task_set(family: str, key: str, scenario, seed: int, cache: Path):
 
 
 def _spectral(statistic="median", context=True, neighbourhoods=CONFIG.neighbourhoods, given_count=False):
+    """A spectral candidate: the default's grouping (:func:`imitlang.learning.grouping.group`) with these
+    settings; given the count, :func:`imitlang.learning.task_clustering.spectral_tasks` told it."""
+    config = dataclasses.replace(CONFIG, neighbourhoods=neighbourhoods, context_floor=CONFIG.context_floor
+                                 if context else 1.0)
+
     def run(demos, truth, mean, median, contexts):
-        c = context_distances(contexts, CONTEXT_CHANNELS) if context else None
-        return spectral_tasks(policy_distances(median if statistic == "median" else mean), c, neighbourhoods,
-                              CONFIG.context_floor, len(set(truth)) if given_count else None).labels
+        diff = median if statistic == "median" else mean
+        if given_count:
+            return spectral_tasks(policy_distances(diff), context_distances(contexts, CONTEXT_CHANNELS),
+                                  neighbourhoods, config.context_floor, len(set(truth.tolist()))).labels
+        return group(demos, config, np.random.default_rng(0), differences=diff).labels
     return run
 
 

@@ -29,6 +29,7 @@ References
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Callable, Literal, Sequence
 
@@ -899,36 +900,54 @@ def group(
 
 
 
+def _content_order(demonstrations: Sequence[Demonstration]) -> np.ndarray:
+    """An order of the demonstrations that depends on what they are, not on the order they came in:
+    by a digest of each one's samples, hand path and context."""
+    keys = [hashlib.blake2b(np.ascontiguousarray(d.hand).tobytes() + np.asarray(d.context, float).tobytes(),
+                            digest_size=16).digest() for d in demonstrations]
+    return np.array(sorted(range(len(keys)), key=keys.__getitem__), dtype=int)
+
+
 def _spectral_grouping(demonstrations, diff, preference, config, observer) -> GroupingResult:
     """:func:`group` with ``method="spectral"``: one state, the tasks found
     (:func:`imitlang.learning.task_clustering.spectral_tasks`).
 
-    Above :data:`imitlang.learning.candidates.ALL_PAIRS_UP_TO` demonstrations
-    the tasks are found on a sample of that many (every pair of it compared,
-    drawn from a fixed seed), and every other demonstration joins the task of
-    the grouped one it is nearest to through the compared pairs
+    The demonstrations are clustered in an order of their own
+    (:func:`_content_order`), so that the partition is a function of the set
+    of demonstrations held, whatever order they arrived in; the tasks are
+    then numbered by their first member in the given order. Above
+    :data:`imitlang.learning.candidates.ALL_PAIRS_UP_TO` demonstrations the
+    tasks are found on a sample of that many (every pair of it compared,
+    drawn from a fixed seed), and every other demonstration joins the task
+    of the grouped one it is nearest to through the compared pairs
     (:func:`imitlang.learning.task_clustering.propagate_tasks`).
     """
     n = len(demonstrations)
-    context = context_distances(np.array([d.context for d in demonstrations]), CONTEXT_CHANNELS)
+    order = _content_order(demonstrations)
+    ordered = [demonstrations[i] for i in order]
+    diff = diff[np.ix_(order, order)]
+    context = context_distances(np.array([d.context for d in ordered]), CONTEXT_CHANNELS)
     if n <= ALL_PAIRS_UP_TO:
         clusters = spectral_tasks(policy_distances(diff), context, config.neighbourhoods, config.context_floor)
-        labels, m = clusters.labels, clusters.memberships
+        raw, m = clusters.labels, clusters.memberships
     else:
         sample = np.sort(np.random.default_rng(0).choice(n, ALL_PAIRS_UP_TO, replace=False))
         pairs = sample[all_pairs(len(sample))]
         missing = pairs[~np.isfinite(diff[pairs[:, 0], pairs[:, 1], 0])]
         if len(missing):
-            diff = diff.copy()
-            both = pair_differences(demonstrations, missing, config.framings, config.velocity_weight,
+            both = pair_differences(ordered, missing, config.framings, config.velocity_weight,
                                     config.compare_points, config.difference)
             diff[missing[:, 0], missing[:, 1]], diff[missing[:, 1], missing[:, 0]] = both[:, 0], both[:, 1]
         policy = policy_distances(diff)
         within = np.ix_(sample, sample)
         clusters = spectral_tasks(policy[within], None if context is None else context[within],
                                   config.neighbourhoods, config.context_floor)
-        labels = numbered_by_first(propagate_tasks(policy, sample, clusters.labels))
-        m = affinity_memberships(task_affinity(policy, context, clusters.neighbourhood, config.context_floor), labels)
+        raw = propagate_tasks(policy, sample, clusters.labels)
+        m = affinity_memberships(task_affinity(policy, context, clusters.neighbourhood, config.context_floor), raw)
+    back = np.argsort(order)
+    raw, m, diff = raw[back], m[back], diff[np.ix_(back, back)]
+    labels = numbered_by_first(raw)
+    m = m[:, [raw[np.flatnonzero(labels == t)[0]] for t in range(m.shape[1])]]  # columns in the tasks' numbering
     n_tasks = m.shape[1]
     history = [GroupingState(0, m, np.zeros(n_tasks), m.sum(axis=0), preference)]
     if observer is not None:
