@@ -8,7 +8,8 @@ Each family is a list of task sets, each with its demonstrations (oracle
 speech vectors: the grouping never hears):
 
 * ``grid``: the sweep's random sets, tasks 3, 5, 8, 12 x demonstrations 4, 8
-  x noise 0.5, 1, 2, seeds 0-4 (120 sets; ``grid2``: seeds 5-9);
+  x noise 0.5, 1, 2, seeds 0-4 (120 sets; ``grid2``: seeds 5-9; ``held``: seeds
+  100-109, 240 sets, those of the issue's sweep, looked at once);
 * ``uneq``: 40 random sets (seeds 300-339) of 3 to 8 tasks with 3 to 12
   demonstrations each;
 * ``paper``: paper2010, seeds 0-19;
@@ -67,6 +68,7 @@ def _unequal():
 FAMILIES = {
     "grid": lambda: _grid(range(5)),
     "grid2": lambda: _grid(range(5, 10)),
+    "held": lambda: _grid(range(100, 110)),
     "uneq": _unequal,
     "paper": lambda: ((f"P{s}", load_scenario("paper2010"), s) for s in range(20)),
     "tiny": lambda: _grid(range(5), per_task=2, tasks=(3, 5), noises=(1.0,)),

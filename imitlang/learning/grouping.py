@@ -269,10 +269,9 @@ def _nearest_errors(demo: Demonstration, framing: Framing, velocity_weight: floa
         return np.bincount(owner, weights=squared, minlength=len(counts)) / counts
     if statistic != "median":
         raise ValueError(f"unknown difference statistic {statistic!r}; known: 'mean', 'median'")
-    padded = np.full((len(counts), int(counts.max()) if len(counts) else 0), np.nan)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    padded[owner, np.arange(len(owner)) - starts[owner]] = squared
-    return np.nanmedian(padded, axis=1)
+    ranked = squared[np.lexsort((squared, owner))]  # each owner's errors together, ascending
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
+    return 0.5 * (ranked[starts + (counts - 1) // 2] + ranked[starts + counts // 2])
 
 
 def _differences(demonstrations, framings, velocity_weight, compare_points, rows, cols,

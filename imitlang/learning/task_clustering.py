@@ -58,6 +58,7 @@ import heapq
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from imitlang.numerics.clustering import kmeans_rows
 
@@ -161,11 +162,23 @@ def local_affinity(distances: np.ndarray, neighbourhood: int) -> np.ndarray:
     return affinity
 
 
-def _normalised_spectrum(affinity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues (ascending) and eigenvectors of ``I - D^-1/2 A D^-1/2``."""
+def _normalised_affinity(affinity: np.ndarray) -> np.ndarray:
+    """``D^-1/2 A D^-1/2``, whose eigenvalues ``mu`` give the normalised Laplacian's ``1 - mu``."""
     inverse_root = 1.0 / np.sqrt(np.maximum(affinity.sum(axis=1), 1e-300))
-    values, vectors = np.linalg.eigh(inverse_root[:, None] * affinity * inverse_root[None, :])
-    return np.clip(1.0 - values[::-1], 0.0, 2.0), vectors[:, ::-1]
+    return inverse_root[:, None] * affinity * inverse_root[None, :]
+
+
+def _laplacian_eigenvalues(affinity: np.ndarray) -> np.ndarray:
+    """Eigenvalues of ``I - D^-1/2 A D^-1/2``, ascending."""
+    return np.clip(1.0 - np.linalg.eigvalsh(_normalised_affinity(affinity))[::-1], 0.0, 2.0)
+
+
+def _leading_eigenvectors(affinity: np.ndarray, count: int) -> np.ndarray:
+    """The ``count`` eigenvectors of the normalised Laplacian's smallest eigenvalues, smallest first,
+    shape (n, count)."""
+    n = len(affinity)
+    _, vectors = scipy.linalg.eigh(_normalised_affinity(affinity), subset_by_index=[n - count, n - 1])
+    return vectors[:, ::-1]
 
 
 def spectral_tasks(policy: np.ndarray, context: np.ndarray | None,
@@ -201,15 +214,15 @@ def spectral_tasks(policy: np.ndarray, context: np.ndarray | None,
     best = None
     for k in (k for k in neighbourhoods if k < n):
         affinity = task_affinity(policy, context, k, context_floor)
-        values, vectors = _normalised_spectrum(affinity)
+        values = _laplacian_eigenvalues(affinity)
         gaps = np.diff(values[:n])
         count = int(np.argmax(gaps)) + 1 if n_tasks is None else min(n_tasks, n - 1)  # of equal gaps the first
         if k > 1 and n / count <= k:  # the K-th neighbour would lie outside the own task, on average
             continue
         if best is None or gaps[count - 1] > best[0]:
-            best = (gaps[count - 1], count, k, values, vectors, affinity)
-    _, count, k, values, vectors, affinity = best
-    embedding = vectors[:, :count]
+            best = (gaps[count - 1], count, k, values, affinity)
+    _, count, k, values, affinity = best
+    embedding = _leading_eigenvectors(affinity, count)
     embedding = embedding / np.maximum(np.linalg.norm(embedding, axis=1, keepdims=True), 1e-12)
     raw = kmeans_rows(embedding, count, np.random.default_rng(0), KMEANS_RESTARTS, init="plusplus") \
         if count > 1 else np.zeros(n, dtype=int)
