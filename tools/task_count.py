@@ -132,6 +132,8 @@ def main(argv=None) -> int:
     parser.add_argument("--families", default="grid,uneq,paper,tiny")
     parser.add_argument("--cache", default="task-count-cache", help="folder of the sets' differences")
     parser.add_argument("--only", default="", help="the candidates whose name holds this text")
+    parser.add_argument("--cells", action="store_true",
+                        help="also print each candidate's perfect groupings per cell (tasks, demonstrations, noise)")
     args = parser.parse_args(argv)
     families = args.families.split(",")
     unknown = set(families) - set(FAMILIES)
@@ -146,13 +148,19 @@ def main(argv=None) -> int:
         print(f"{family}: {len(sets)} sets ({time.perf_counter() - t:.0f} s)", file=sys.stderr, flush=True)
         for name, candidate in candidates.items():
             perfect = split = merged = 0
-            for demos, truth, mean, median, contexts in sets:
+            cells: dict[str, list[bool]] = {}
+            for (key, _, _), (demos, truth, mean, median, contexts) in zip(FAMILIES[family](), sets):
                 labels = candidate(demos, truth, mean, median, contexts)
                 found, true = len(set(labels.tolist())), len(set(truth.tolist()))
-                perfect += found == true and adjusted_rand_index(truth, labels) == 1.0
+                right = found == true and adjusted_rand_index(truth, labels) == 1.0
+                cells.setdefault(key.rsplit("_", 1)[0], []).append(right)
+                perfect += right
                 split += found > true
                 merged += found < true
             results[name][family] = f"{perfect}/{len(sets)} ({split} / {merged})"
+            if args.cells and family.startswith(("grid", "held")):
+                print(f"{family}, {name}: " + ", ".join(f"{k} {sum(v)}/{len(v)}" for k, v in cells.items())
+                      + f"; worst cell {min(sum(v) / len(v) for v in cells.values()):.0%}")
     print("| candidate | " + " | ".join(families) + " |")
     print("|---" * (len(families) + 1) + "|")
     for name, row in results.items():
