@@ -45,6 +45,11 @@ def nearest_neighbours(tree: cKDTree, queries: np.ndarray, k: int = 1) -> np.nda
     wide = min(k + 1, tree.n)  # one more than asked: is the k-th tied with the next?
     distance, index = tree.query(q, k=wide)
     distance, index = distance.reshape(len(q), wide), index.reshape(len(q), wide)
+    if k == 1 and wide == 2:  # the common case, without sorting: the tree's nearest unless it ties the next
+        chosen = index[:, :1].copy()
+        for row in np.flatnonzero(distance[:, 0] == distance[:, 1]):
+            chosen[row] = _with_every_tie(tree, q[row], distance[row, 0], 1)
+        return chosen[0] if single else chosen
     order = np.lexsort((index, distance), axis=-1)
     distance = np.take_along_axis(distance, order, axis=-1)
     index = np.take_along_axis(index, order, axis=-1)
