@@ -51,8 +51,8 @@ from imitlang.world.scenario import load_scenario
 CONFIG = learner_config("default").grouping
 
 
-def _grid(seeds, per_task=None, tasks=(3, 5, 8, 12), noises=(0.5, 1.0, 2.0)):
-    for n_tasks, demos, noise, seed in itertools.product(tasks, (4, 8) if per_task is None else (4,), noises, seeds):
+def _grid(seeds, demos_per_task=(4, 8), tasks=(3, 5, 8, 12), noises=(0.5, 1.0, 2.0)):
+    for n_tasks, demos, noise, seed in itertools.product(tasks, demos_per_task, noises, seeds):
         run = Run(n_tasks, demos, noise, "default", "oracle", seed)
         yield f"T{n_tasks}_D{demos}_n{noise}_s{seed}", run.scenario(), seed
 
@@ -71,7 +71,7 @@ FAMILIES = {
     "held": lambda: _grid(range(100, 110)),
     "uneq": _unequal,
     "paper": lambda: ((f"P{s}", load_scenario("paper2010"), s) for s in range(20)),
-    "tiny": lambda: _grid(range(5), per_task=2, tasks=(3, 5), noises=(1.0,)),
+    "tiny": lambda: _grid(range(5), demos_per_task=(4,), tasks=(3, 5), noises=(1.0,)),  # cut to TINY_PER_TASK
 }
 TINY_PER_TASK = 2
 

@@ -48,11 +48,6 @@ __all__ = ["METHODS", "baseline_grouping", "grouper"]
 METHODS = GROUPING_METHODS
 
 
-def _distances(diff: np.ndarray) -> np.ndarray:
-    d = diff.min(axis=2)
-    return 0.5 * (d + d.T)
-
-
 def baseline_grouping(
     demonstrations: Sequence[Demonstration],
     config,
@@ -78,11 +73,11 @@ def baseline_grouping(
     elif method == "single":
         labels = np.zeros(n, dtype=int)
     elif method == "kmedoids":
-        _, labels, _ = kmedoids(_distances(diff), min(n_tasks, n), rng=rng)
+        _, labels, _ = kmedoids(policy_distances(diff), min(n_tasks, n), rng=rng)
     elif method == "spectral":
         from sklearn.cluster import SpectralClustering
 
-        d = _distances(diff)
+        d = policy_distances(diff)
         affinity = np.exp(-d / max(float(np.median(d[np.triu_indices(n, 1)])), 1e-12))
         labels = SpectralClustering(min(n_tasks, n), affinity="precomputed",
                                     random_state=int(rng.integers(2**31 - 1))).fit_predict(affinity)
