@@ -29,6 +29,7 @@ References
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Callable, Literal, Sequence
 
@@ -36,14 +37,27 @@ import numpy as np
 
 from imitlang.numerics.neighbours import nearest_neighbours
 
-from .demonstration import Demonstration
+from .candidates import ALL_PAIRS_UP_TO, all_pairs, candidate_pairs
+from .demonstration import CONTEXT_CHANNELS, Demonstration
 from .framing import FRAMINGS, Framing
+from .task_clustering import (
+    affinity_memberships,
+    context_distances,
+    numbered_by_first,
+    policy_distances,
+    propagate_tasks,
+    spectral_tasks,
+    task_affinity,
+)
 
 __all__ = [
     "GroupingConfig",
     "GroupingState",
     "GroupingResult",
     "policy_differences",
+    "pair_differences",
+    "candidate_differences",
+    "extend_pair_differences",
     "initial_memberships",
     "warm_start",
     "extend_differences",
@@ -108,6 +122,17 @@ class GroupingConfig:
         50 steps, the floor 0.0001 and the 0.5 mixing of II-C. The floor is
         applied at every renormalisation ("as soon as all the values m_it are
         changed the probabilities ... are re-normalized"): five per step.
+    method : {"dynamics", "spectral"}
+        How the memberships are found: the membership dynamics of II-C (as
+        printed), or the tasks as the blocks of the demonstrations' policy
+        and context affinities (:mod:`imitlang.learning.task_clustering`),
+        which uses ``neighbourhoods`` and ``context_floor`` and none of the
+        dynamics' parameters.
+    difference : {"mean", "median"}
+        The statistic of ``diff_mnf`` over the compared samples
+        (:func:`policy_differences`; the mean as printed).
+    neighbourhoods, context_floor : tuple of int, float
+        Of the spectral grouping (:func:`imitlang.learning.task_clustering.spectral_tasks`).
     """
 
     framings: tuple[Framing, ...] = FRAMINGS
@@ -122,6 +147,10 @@ class GroupingConfig:
     floor: float = 1e-4
     mix: float = 0.5
     arrival_steps: int = 5
+    method: Literal["dynamics", "spectral"] = "dynamics"
+    difference: Literal["mean", "median"] = "mean"
+    neighbourhoods: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7)
+    context_floor: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -197,13 +226,19 @@ def policy_differences(
     framings: Sequence[Framing],
     velocity_weight: float,
     compare_points: int = 10,
+    statistic: str = "mean",
 ) -> np.ndarray:
     """Policy differences ``diff_mnf`` between demonstrations, per framing (II-C).
 
     For each framing, ``compare_points`` samples of ``m`` are matched to their
     nearest samples of ``n`` in that framing's task space, and ``diff_mnf`` is
-    the mean squared difference of their policy outputs. The compared points
-    of every ``m`` are looked up in ``n`` in one query of ``n``'s KD-tree.
+    the mean squared difference of their policy outputs (as printed), or with
+    ``statistic="median"`` its median: the difference of the part the two
+    demonstrations share, which a stretch of ``m`` with no counterpart in
+    ``n`` (an approach from another side, the part of an open stroke ``n``
+    did not draw) does not raise as long as it is less than half of ``m``.
+    The compared points of every ``m`` are looked up in ``n`` in one query of
+    ``n``'s KD-tree.
 
     Returns
     -------
@@ -211,30 +246,190 @@ def policy_differences(
         Zero on the diagonal.
     """
     n = len(demonstrations)
-    return _differences(demonstrations, framings, velocity_weight, compare_points, np.arange(n), np.arange(n))
+    return _differences(demonstrations, framings, velocity_weight, compare_points, np.arange(n), np.arange(n),
+                        statistic)
 
 
-def _differences(demonstrations, framings, velocity_weight, compare_points, rows, cols) -> np.ndarray:
-    """``diff[rows][:, cols]`` of :func:`policy_differences`, each entry computed as there, shape
-    (len(rows), len(cols), n_framings)."""
+def _compared_samples(demonstrations, rows, compare_points):
+    """The compared samples of each of ``rows``, stacked: their indices per row, the row (position in
+    ``rows``) of each, and the number of each row's."""
     compared = [_compare_indices(demonstrations[m].n_samples, compare_points) for m in rows]
     owner = np.repeat(np.arange(len(rows)), [len(i) for i in compared])  # the row of each compared point
-    counts = np.bincount(owner, minlength=len(rows))
+    return compared, owner, np.bincount(owner, minlength=len(rows))
+
+
+def _nearest_errors(demo: Demonstration, framing: Framing, velocity_weight: float, queries: np.ndarray,
+                    outputs: np.ndarray, owner: np.ndarray, counts: np.ndarray, statistic: str = "mean") -> np.ndarray:
+    """``diff_mnf`` of the demonstrations ``m`` that own the queries against ``n = demo`` (II-C): the mean
+    (or the median, ``statistic``), over each owner's compared samples, of the squared difference between
+    its outputs and those of ``demo``'s nearest samples in the framing's task space, shape (len(counts),)."""
+    nearest = nearest_neighbours(demo.task_space_tree(framing, velocity_weight), queries)[:, 0]
+    squared = np.sum((outputs - demo.outputs[nearest]) ** 2, axis=1)
+    if statistic == "mean":
+        return np.bincount(owner, weights=squared, minlength=len(counts)) / counts
+    if statistic != "median":
+        raise ValueError(f"unknown difference statistic {statistic!r}; known: 'mean', 'median'")
+    ranked = squared[np.lexsort((squared, owner))]  # each owner's errors together, ascending
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
+    return 0.5 * (ranked[starts + (counts - 1) // 2] + ranked[starts + counts // 2])
+
+
+def _differences(demonstrations, framings, velocity_weight, compare_points, rows, cols,
+                 statistic: str = "mean") -> np.ndarray:
+    """``diff[rows][:, cols]`` of :func:`policy_differences`, each entry computed as there, shape
+    (len(rows), len(cols), n_framings)."""
+    compared, owner, counts = _compared_samples(demonstrations, rows, compare_points)
     outputs = np.vstack([demonstrations[m].outputs[i] for m, i in zip(rows, compared)])
     diff = np.zeros((len(rows), len(cols), len(framings)))
     for f, framing in enumerate(framings):
         queries = np.vstack([demonstrations[m].task_space(framing, velocity_weight)[i] for m, i in zip(rows, compared)])
         for k, j in enumerate(cols):
-            demo = demonstrations[j]
-            nearest = nearest_neighbours(demo.task_space_tree(framing, velocity_weight), queries)[:, 0]
-            squared = np.sum((outputs - demo.outputs[nearest]) ** 2, axis=1)
-            diff[:, k, f] = np.bincount(owner, weights=squared, minlength=len(rows)) / counts
+            diff[:, k, f] = _nearest_errors(demonstrations[j], framing, velocity_weight, queries, outputs, owner,
+                                            counts, statistic)
         diff[np.asarray(rows)[:, None] == np.asarray(cols)[None, :], f] = 0.0
     return diff
 
 
+def pair_differences(
+    demonstrations: Sequence[Demonstration],
+    pairs: np.ndarray,
+    framings: Sequence[Framing],
+    velocity_weight: float,
+    compare_points: int = 10,
+    statistic: str = "mean",
+) -> np.ndarray:
+    """The policy differences ``diff_mnf`` of the given pairs only, both ways (II-C).
+
+    Each entry is computed as :func:`policy_differences` computes it (the same
+    look-up, :func:`_nearest_errors`): the compared samples of every
+    demonstration paired with ``n`` are looked up in ``n``'s KD-tree in one
+    query. Memory: the result, ``16 n_pairs n_framings`` bytes, and one
+    column's queries at a time; no (n_demos, n_demos) array.
+
+    Parameters
+    ----------
+    demonstrations : sequence of Demonstration
+    pairs : array of int, shape (n_pairs, 2)
+        ``(i, j)`` with ``i != j`` (:func:`imitlang.learning.candidates.candidate_pairs`).
+    framings : sequence of Framing
+    velocity_weight : float
+    compare_points : int
+
+    Returns
+    -------
+    diff : array, shape (n_pairs, 2, n_framings)
+        ``diff[p, 0, f] = diff_ijf`` and ``diff[p, 1, f] = diff_jif`` for ``pairs[p] = (i, j)``.
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    n = len(demonstrations)
+    if len(pairs) and (pairs.min() < 0 or pairs.max() >= n):
+        raise ValueError(f"pairs name demonstrations outside 0 .. {n - 1}")
+    if np.any(pairs[:, 0] == pairs[:, 1]):
+        raise ValueError("a pair must be of two different demonstrations")
+    rows = np.concatenate([pairs[:, 0], pairs[:, 1]])  # entry e: diff[rows[e], cols[e]]
+    cols = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    held = np.unique(rows)
+    compared, _, n_compared = _compared_samples(demonstrations, held, compare_points)
+    counts_of = np.zeros(n, dtype=n_compared.dtype)
+    counts_of[held] = n_compared
+    outputs = {m: demonstrations[m].outputs[i] for m, i in zip(held, compared)}
+    spaces = [{m: demonstrations[m].task_space(framing, velocity_weight)[i] for m, i in zip(held, compared)}
+              for framing in framings]
+    diff = np.zeros((len(rows), len(framings)))
+    order = np.argsort(cols, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(cols[order]) != 0])
+    for entries in np.split(order, starts[1:]) if len(order) else []:
+        j, members = int(cols[entries[0]]), rows[entries]
+        counts = counts_of[members]
+        owner = np.repeat(np.arange(len(members)), counts)
+        column_outputs = np.vstack([outputs[m] for m in members])
+        for f, framing in enumerate(framings):
+            queries = np.vstack([spaces[f][m] for m in members])
+            diff[entries, f] = _nearest_errors(demonstrations[j], framing, velocity_weight, queries,
+                                               column_outputs, owner, counts, statistic)
+    return diff.reshape(2, len(pairs), len(framings)).transpose(1, 0, 2).copy()
+
+
+def extend_pair_differences(
+    demonstrations: Sequence[Demonstration],
+    pairs: np.ndarray,
+    known_pairs: np.ndarray,
+    known: np.ndarray,
+    framings: Sequence[Framing],
+    velocity_weight: float,
+    compare_points: int = 10,
+    statistic: str = "mean",
+) -> np.ndarray:
+    """:func:`pair_differences` of ``pairs``, computing only those not among ``known_pairs``.
+
+    After one arrival (:class:`imitlang.learning.candidates.CandidateGraph`) the
+    pairs are mostly those held before, and the new ones are the newcomer's:
+    its cost is that of the new pairs alone.
+
+    Parameters
+    ----------
+    pairs : array of int, shape (n_pairs, 2)
+    known_pairs : array of int, shape (n_known, 2)
+    known : array, shape (n_known, 2, n_framings)
+        :func:`pair_differences` of ``known_pairs``.
+
+    Returns
+    -------
+    diff : array, shape (n_pairs, 2, n_framings)
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    known_pairs = np.asarray(known_pairs, dtype=np.int64).reshape(-1, 2)
+    if len(known) != len(known_pairs):
+        raise ValueError(f"{len(known)} known differences for {len(known_pairs)} known pairs")
+    width = max(len(demonstrations), 1)
+    key, known_key = pairs[:, 0] * width + pairs[:, 1], known_pairs[:, 0] * width + known_pairs[:, 1]
+    sort = np.argsort(known_key)
+    at = np.clip(np.searchsorted(known_key[sort], key), 0, max(len(known_key) - 1, 0))
+    found = (known_key[sort][at] == key) if len(known_key) else np.zeros(len(key), bool)
+    diff = np.zeros((len(pairs), 2, len(framings)))
+    diff[found] = known[sort[at[found]]]
+    diff[~found] = pair_differences(demonstrations, pairs[~found], framings, velocity_weight, compare_points,
+                                    statistic)
+    return diff
+
+
+def candidate_differences(
+    demonstrations: Sequence[Demonstration],
+    framings: Sequence[Framing],
+    velocity_weight: float,
+    compare_points: int = 10,
+    statistic: str = "mean",
+    all_pairs_up_to: int = ALL_PAIRS_UP_TO,
+) -> np.ndarray:
+    """:func:`policy_differences` of the candidate pairs only, infinite for the pairs not compared.
+
+    Up to ``all_pairs_up_to`` demonstrations every pair is compared and the
+    result is :func:`policy_differences`'; above, only the candidate pairs
+    (:func:`imitlang.learning.candidates.candidate_pairs`), each entry as
+    there (:func:`pair_differences`), so that the cost grows with the
+    number of pairs, about ``D n_neighbours n_framings``, and not with
+    ``D^2``. The others are ``inf``: never a task's neighbour. Memory:
+    the result, ``8 D^2 n_framings`` bytes.
+
+    Returns
+    -------
+    diff : array, shape (n_demos, n_demos, n_framings)
+        Zero on the diagonal.
+    """
+    n = len(demonstrations)
+    if n <= all_pairs_up_to:
+        return policy_differences(demonstrations, framings, velocity_weight, compare_points, statistic)
+    pairs = candidate_pairs(demonstrations, framings, velocity_weight, all_pairs_up_to=all_pairs_up_to)
+    both = pair_differences(demonstrations, pairs, framings, velocity_weight, compare_points, statistic)
+    diff = np.full((n, n, len(framings)), np.inf)
+    diff[pairs[:, 0], pairs[:, 1]] = both[:, 0]
+    diff[pairs[:, 1], pairs[:, 0]] = both[:, 1]
+    diff[np.arange(n), np.arange(n)] = 0.0
+    return diff
+
+
 def extend_differences(demonstrations: Sequence[Demonstration], diff: np.ndarray, framings: Sequence[Framing],
-                       velocity_weight: float, compare_points: int = 10) -> np.ndarray:
+                       velocity_weight: float, compare_points: int = 10, statistic: str = "mean") -> np.ndarray:
     """:func:`policy_differences` of all ``demonstrations`` from those of all but the last (``diff``).
 
     Only the newcomer's row and column are computed, each entry as
@@ -252,8 +447,10 @@ def extend_differences(demonstrations: Sequence[Demonstration], diff: np.ndarray
     out = np.zeros((n, n, len(framings)))
     out[:n - 1, :n - 1] = diff
     everyone, newcomer = np.arange(n), np.array([n - 1])
-    out[n - 1:, :] = _differences(demonstrations, framings, velocity_weight, compare_points, newcomer, everyone)
-    out[:, n - 1:] = _differences(demonstrations, framings, velocity_weight, compare_points, everyone, newcomer)
+    out[n - 1:, :] = _differences(demonstrations, framings, velocity_weight, compare_points, newcomer, everyone,
+                                  statistic)
+    out[:, n - 1:] = _differences(demonstrations, framings, velocity_weight, compare_points, everyone, newcomer,
+                                  statistic)
     return out
 
 
@@ -529,7 +726,7 @@ def task_framings(memberships: np.ndarray, diff: np.ndarray, columns: np.ndarray
     framings : array of int, shape (n_tasks,)
     """
     m = memberships[:, columns]  # (n_demos, n_tasks)
-    off = diff.copy()
+    off = np.where(np.isfinite(diff), diff, 0.0)  # pairs not compared (candidate_differences) count in no framing
     n = len(diff)
     off[np.arange(n), np.arange(n), :] = 0.0
     cost = np.einsum("mt,mnf,nt->tf", m, off, m)
@@ -669,9 +866,17 @@ def group(
     if n < 2:
         raise ValueError(f"grouping needs at least 2 demonstrations, got {n}")
     n_candidates = (n if n_candidates is None else n_candidates) if start is None else start.shape[1]
-    diff = differences if differences is not None else policy_differences(
-        demonstrations, config.framings, config.velocity_weight, config.compare_points)
+    if differences is not None:
+        diff = differences
+    elif config.method == "spectral":  # the candidate pairs only: it needs each demonstration's near others
+        diff = candidate_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points,
+                                     config.difference)
+    else:  # the dynamics compares every pair (II-C)
+        diff = policy_differences(demonstrations, config.framings, config.velocity_weight, config.compare_points,
+                                  config.difference)
     preference = framing_preference(diff, config.preference)
+    if config.method == "spectral":
+        return _spectral_grouping(demonstrations, diff, preference, config, observer)
     m = initial_memberships(n, n_candidates, config.floor, rng) if start is None else start
     history = [GroupingState(0, m, np.zeros(n_candidates), m.sum(axis=0), preference)]
     if observer is not None:
@@ -692,6 +897,62 @@ def group(
     return GroupingResult(m, columns, labels, task_framings(weights, diff, np.arange(len(columns))), diff, history)
 
 
+
+
+def _content_order(demonstrations: Sequence[Demonstration]) -> np.ndarray:
+    """An order of the demonstrations that depends on what they are, not on the order they came in:
+    by a digest of each one's samples, hand path and context."""
+    keys = [hashlib.blake2b(np.ascontiguousarray(d.hand).tobytes() + np.asarray(d.context, float).tobytes(),
+                            digest_size=16).digest() for d in demonstrations]
+    return np.array(sorted(range(len(keys)), key=keys.__getitem__), dtype=int)
+
+
+def _spectral_grouping(demonstrations, diff, preference, config, observer) -> GroupingResult:
+    """:func:`group` with ``method="spectral"``: one state, the tasks found
+    (:func:`imitlang.learning.task_clustering.spectral_tasks`).
+
+    The demonstrations are clustered in an order of their own
+    (:func:`_content_order`), so that the partition is a function of the set
+    of demonstrations held, whatever order they arrived in; the tasks are
+    then numbered by their first member in the given order. Above
+    :data:`imitlang.learning.candidates.ALL_PAIRS_UP_TO` demonstrations the
+    tasks are found on a sample of that many (every pair of it compared,
+    drawn from a fixed seed), and every other demonstration joins the task
+    of the grouped one it is nearest to through the compared pairs
+    (:func:`imitlang.learning.task_clustering.propagate_tasks`).
+    """
+    n = len(demonstrations)
+    order = _content_order(demonstrations)
+    ordered = [demonstrations[i] for i in order]
+    diff = diff[np.ix_(order, order)]
+    context = context_distances(np.array([d.context for d in ordered]), CONTEXT_CHANNELS)
+    if n <= ALL_PAIRS_UP_TO:
+        clusters = spectral_tasks(policy_distances(diff), context, config.neighbourhoods, config.context_floor)
+        raw, m = clusters.labels, clusters.memberships
+    else:
+        sample = np.sort(np.random.default_rng(0).choice(n, ALL_PAIRS_UP_TO, replace=False))
+        pairs = sample[all_pairs(len(sample))]
+        missing = pairs[~np.isfinite(diff[pairs[:, 0], pairs[:, 1], 0])]
+        if len(missing):
+            both = pair_differences(ordered, missing, config.framings, config.velocity_weight,
+                                    config.compare_points, config.difference)
+            diff[missing[:, 0], missing[:, 1]], diff[missing[:, 1], missing[:, 0]] = both[:, 0], both[:, 1]
+        policy = policy_distances(diff)
+        within = np.ix_(sample, sample)
+        clusters = spectral_tasks(policy[within], None if context is None else context[within],
+                                  config.neighbourhoods, config.context_floor)
+        raw = propagate_tasks(policy, sample, clusters.labels)
+        m = affinity_memberships(task_affinity(policy, context, clusters.neighbourhood, config.context_floor), raw)
+    back = np.argsort(order)
+    raw, m, diff = raw[back], m[back], diff[np.ix_(back, back)]
+    labels = numbered_by_first(raw)
+    m = m[:, [raw[np.flatnonzero(labels == t)[0]] for t in range(m.shape[1])]]  # columns in the tasks' numbering
+    n_tasks = m.shape[1]
+    history = [GroupingState(0, m, np.zeros(n_tasks), m.sum(axis=0), preference)]
+    if observer is not None:
+        observer(history[-1])
+    return GroupingResult(m, np.arange(n_tasks), labels, task_framings(np.eye(n_tasks)[labels], diff,
+                                                                       np.arange(n_tasks)), diff, history)
 
 
 def regroup(
@@ -723,7 +984,9 @@ def regroup(
         raise ValueError(f"the previous grouping holds {previous.memberships.shape[0]} demonstrations, "
                          f"not the {n - 1} before the newcomer")
     diff = extend_differences(demonstrations, previous.differences, config.framings, config.velocity_weight,
-                              config.compare_points)
+                              config.compare_points, config.difference)
+    if config.method == "spectral":  # a function of the demonstrations alone: no start to carry over
+        return group(demonstrations, config, rng, observer, differences=diff)
     return group(demonstrations, config, rng, observer, start=warm_start(previous.memberships, config.floor, rng),
                  differences=diff, settle=min(config.arrival_steps, config.steps))
 

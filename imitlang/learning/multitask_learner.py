@@ -132,6 +132,8 @@ VARIANTS: dict[str, LearnerConfig] = {
             push="inverted",
             framing_weight=3.8,
             join_fragments=True,
+            method="spectral",
+            difference="median",
         ),
         regions="shared",
         speech_verdict="evidence",
