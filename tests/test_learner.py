@@ -1,12 +1,16 @@
 """The learner and what feeds it: seeds, the simulated data, the oracle hearing, the robot, ILO-GMR."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from imitlang.evaluation.dataset import Scene, demonstration_plan, make_demonstrations, make_scenes
 from imitlang.evaluation.oracle import OracleHearing
+from imitlang.evaluation.sweep import Run
 from imitlang.learning.demonstration import Demonstration, context_vector
 from imitlang.learning.framing import FRAMINGS
+from imitlang.learning.grouping import GroupingResult
 from imitlang.learning.ilogmr import ILOGMR, LocalPrediction
 from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.learning.policy import VELOCITY_WINDOW
@@ -374,6 +378,53 @@ def test_learner_before_learning():
         learner.learn()  # a single demonstration is no grouping
     with pytest.raises(RuntimeError, match="not grouped"):
         learner.policy(0)
+
+
+def _true_grouper(labels):
+    """The learner's ``grouper`` for a grouping given: one-hot memberships (the framings and differences unused)."""
+    def grouper(demonstrations, config, rng):
+        k = int(labels.max()) + 1
+        return GroupingResult(np.eye(k)[labels], np.arange(k), labels, np.zeros(k, dtype=int),
+                              np.zeros((len(labels), len(labels), len(config.framings))), [])
+    return grouper
+
+
+def _speech_verdicts_wrong(config, sets):
+    """Wrong verdicts "speech triggers this task" of a learner given the true grouping of each random task set."""
+    wrong = {"word": 0, "scene": 0}
+    for n_tasks, seed in sets:
+        scenario = Run(n_tasks, 4, 1.0, "default", "oracle", seed).scenario()
+        demos, plan = make_demonstrations(scenario, OracleHearing(scenario.trigger_words), SeedStreams.from_seed(seed))
+        labels = np.array([scenario.tasks.index(t) for t in plan])
+        learner = Learner(config, np.random.default_rng(seed))
+        for demo in demos:
+            learner.add_demonstration(demo)
+        learner.learn(grouper=_true_grouper(labels))
+        for found in learner.tasks:
+            task = scenario.tasks[int(labels[found.members[0]])]
+            assert 0.0 <= found.speech_relevance <= 1.0
+            if found.speech_triggers != (task.trigger_word is not None):
+                wrong["word" if task.trigger_word else "scene"] += 1
+    return wrong
+
+
+def test_the_default_learner_does_not_take_a_task_beside_word_tasks_for_a_word_task():
+    """Random task sets (3 and 5 tasks, 4 demonstrations, seeds 0-9), the true grouping given: where the object
+    or the hand triggers a task, another task's word heard in its scene switches its selection, and the switch
+    fraction judges speech to trigger it; the default's verdict, from the evidence that the task shares its scene
+    with a task it is told from by what is heard, does not."""
+    sets = [(n_tasks, seed) for n_tasks in (3, 5) for seed in range(10)]
+    switch = _speech_verdicts_wrong(dataclasses.replace(learner_config("default"), speech_verdict="switch"), sets)
+    evidence = _speech_verdicts_wrong(learner_config("default"), sets)
+    assert switch["scene"] >= 2, switch  # measured 3 (3 tasks seed 0, 5 tasks seed 1 twice)
+    assert evidence == {"word": 0, "scene": 0}, evidence
+
+
+def test_learner_config_refuses_an_unknown_speech_verdict():
+    with pytest.raises(ValueError, match="speech_verdict must be one of switch, scene, scene-sounds"):
+        dataclasses.replace(learner_config("default"), speech_verdict="switched")
+    assert learner_config("paper").speech_verdict == "switch"
+    assert learner_config("default").speech_verdict == "scene-sounds"
 
 
 def test_learner_config_names():

@@ -31,11 +31,16 @@ from .sharing import (
     with_background_channel,
 )
 
-__all__ = ["LearnerConfig", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config", "Grouper"]
+__all__ = [
+    "LearnerConfig", "SPEECH_VERDICTS", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config", "Grouper",
+]
 
 #: ``grouper(demonstrations, grouping_config, rng) -> GroupingResult``: how :meth:`Learner.learn` groups
 #: when it is not the paper's grouping (II-C).
 Grouper = Callable[[Sequence[Demonstration], GroupingConfig, np.random.Generator], GroupingResult]
+
+#: The ways of judging whether speech triggers a task (:attr:`LearnerConfig.speech_verdict`).
+SPEECH_VERDICTS = ("switch", "scene", "scene-sounds")
 
 
 @dataclass(frozen=True)
@@ -66,15 +71,16 @@ class LearnerConfig:
         the Gaussian (False as printed).
     n_neighbours, n_components : int
         N and M of ILO-GMR (II-E).
-    speech_verdict : {"switch", "evidence"}
+    speech_verdict : {"switch", "scene", "scene-sounds"}
         How the learner finds whether speech triggers a task. "switch": other
         sounds heard make it select another task in that task's typical scene
         more often than ``speech_switch_threshold``
         (:func:`imitlang.learning.selection.speech_switch_fraction`).
-        "evidence": the Bayes factor of "what is heard tells the task apart
-        from another task done in the same scene, its sounds being its own"
-        against "its sounds are the background of the untriggered tasks" is
-        positive (:func:`imitlang.learning.sharing.speech_trigger_evidence`).
+        "scene": the Bayes factor of "what is heard tells the task apart from
+        another task done in the same scene" is positive
+        (:func:`imitlang.learning.sharing.speech_trigger_evidence`).
+        "scene-sounds": the same, its sounds also standing apart from the
+        sounds of the tasks speech does not trigger (``sounds_apart`` there).
     speech_switch_threshold : float
         The switch fraction above which speech triggers a task (``speech_verdict="switch"``).
     speech_background : bool
@@ -105,8 +111,8 @@ class LearnerConfig:
     hearing: str = "default"
 
     def __post_init__(self) -> None:
-        if self.speech_verdict not in ("switch", "evidence"):
-            raise ValueError(f"speech_verdict must be 'switch' or 'evidence', got {self.speech_verdict!r}")
+        if self.speech_verdict not in SPEECH_VERDICTS:
+            raise ValueError(f"speech_verdict must be one of {', '.join(SPEECH_VERDICTS)}, got {self.speech_verdict!r}")
         if self.hearing not in ("default", "printed"):
             raise ValueError(f"hearing must be 'default' or 'printed', got {self.hearing!r}")
         if self.regions not in ("separate", "shared"):
@@ -136,7 +142,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             difference="median",
         ),
         regions="shared",
-        speech_verdict="evidence",
+        speech_verdict="scene-sounds",
         speech_background=True,
     ),
 }
@@ -166,13 +172,13 @@ class LearnedTask:
         How much what is said decides this task, in [0, 1]: with the switch
         verdict, the fraction of other sounds that change the selection in its
         scene (:func:`imitlang.learning.selection.speech_switch_fraction`);
-        with the evidence verdict, the probability that speech triggers it
+        with the scene verdicts, the probability that speech triggers it
         (:func:`imitlang.learning.sharing.speech_trigger_evidence`, at even prior odds).
     speech_concentration : float
         Nats (:func:`imitlang.learning.selection.speech_concentration`), a diagnostic.
     speech_triggers : bool
         The verdict: ``speech_relevance`` above the config's
-        ``speech_switch_threshold`` (switch) or above 1/2 (evidence).
+        ``speech_switch_threshold`` (switch) or above 1/2 (the others).
     """
 
     index: int
@@ -282,9 +288,10 @@ class Learner:
                 self.config.predictive,
             )
         concentration = speech_concentration(regions, SPEECH_DIMS)
-        if self.config.speech_verdict == "evidence":
+        if self.config.speech_verdict != "switch":
             log_bf, triggers = speech_trigger_evidence(contexts, result.labels, result.n_tasks, CONTEXT_CHANNELS,
-                                                       self.config.region_prior)
+                                                       self.config.region_prior,
+                                                       sounds_apart=self.config.speech_verdict == "scene-sounds")
             relevance = expit(log_bf)
             if self.config.regions == "shared" and self.config.speech_background and not triggers.all():
                 regions = with_background_channel(regions, contexts, result.labels, "speech", SPEECH_DIMS,

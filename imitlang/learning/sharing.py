@@ -494,6 +494,7 @@ def speech_trigger_evidence(
     channels: dict[str, slice],
     prior: RegionPrior = RegionPrior(),
     speech: str = "speech",
+    sounds_apart: bool = True,
     max_rounds: int = 5,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Whether what is said triggers each task: a Bayes factor from a model of the context (II-D).
@@ -509,15 +510,16 @@ def speech_trigger_evidence(
       distribution explains both tasks' values in every channel but speech:
       where the hand starts, where the object is) and is told from ``t`` by
       what is heard (two distributions explain their sounds better than one);
-      and ``t``'s sounds come from a region of their own;
-    * *not triggered*: otherwise, ``t``'s sounds being drawn from the
-      background that the untriggered tasks share.
+      with ``sounds_apart``, ``t``'s sounds also come from a region of their own;
+    * *not triggered*: otherwise (with ``sounds_apart``, ``t``'s sounds being
+      drawn from the background that the untriggered tasks share).
 
     With even prior odds for each of the ``K`` channel events, the
     probability of the conjunction for the most probable ``u`` is
     ``p_t = max_u prod_c sigmoid(b_tuc)`` (``b_tuc`` the log Bayes factor of
     sharing channel ``c``, negated for speech); its log Bayes factor against
-    the other ``2^K - 1`` cases is ``logit(p_t) + log(2^K - 1)``. To it is
+    the other ``2^K - 1`` cases is ``logit(p_t) + log(2^K - 1)``: the *scene
+    term*, the whole verdict without ``sounds_apart``. With it, to it is
     added the log Bayes factor of ``t``'s sounds under a region of their own
     against their pooling with the sounds of the other untriggered tasks (0
     when there is none). At first the background is every other task's
@@ -540,6 +542,16 @@ def speech_trigger_evidence(
     marginalised over ``prior.scale_grid`` (:func:`_mixture_evidence`), since a
     word's sounds are tight and random sounds are not.
 
+    The scene term alone misses word tasks with few demonstrations whose
+    scenes differ by chance, and takes an object task whose region touches
+    the word tasks' scene for a word task; the sounds term mends both. It
+    models the untriggered tasks' sounds as one Gaussian: where the hearing
+    places other words near a trigger word's prototype (a soft assignment
+    over the trigger words, heard from another voice), that background
+    explains a word task's sounds as well as a region of their own, and
+    the term turns right verdicts wrong (``docs/algorithm.md``, "The
+    default's speech verdict").
+
     Parameters
     ----------
     contexts : array, shape (n_demos, n_context)
@@ -551,8 +563,11 @@ def speech_trigger_evidence(
     prior : RegionPrior
     speech : str
         The name of the speech channel in ``channels``.
+    sounds_apart : bool
+        Whether a triggered task's sounds must also stand apart from those of
+        the untriggered tasks (False: the scene term alone).
     max_rounds : int
-        At least 1.
+        At least 1: the rounds of verdicts with ``sounds_apart``.
 
     Returns
     -------
@@ -591,6 +606,8 @@ def speech_trigger_evidence(
     np.fill_diagonal(log_p, -np.inf)
     best = log_p.max(axis=1)
     scene = best - np.log(np.maximum(-np.expm1(best), np.finfo(float).tiny)) + np.log(2.0 ** len(channels) - 1)
+    if not sounds_apart:
+        return scene, scene > 0
     n, s1, s2 = sounds
     own = evidence(n, s1, s2)
     triggers = np.zeros(n_tasks, dtype=bool)  # at first every other task's sounds are the background
