@@ -150,7 +150,9 @@ def cmd_group(args: argparse.Namespace) -> int:
 
     from imitlang.evaluation.metrics import adjusted_rand_index
     from imitlang.io.demonstration_files import RecordingError, group_recorded, read_demonstrations
+    from imitlang.learning.demonstration import CONTEXT_CHANNELS
     from imitlang.learning.multitask_learner import learner_config
+    from imitlang.learning.triggers import task_triggers
 
 
 
@@ -179,19 +181,27 @@ def cmd_group(args: argparse.Namespace) -> int:
                                  [config.framings[f].name for f in result.framings])
         recorder.close()
     framings = [config.framings[f].name for f in result.framings]
+    given = {"hand": CONTEXT_CHANNELS["hand"]}  # the context channels the file carries
+    if demos.objects is not None:
+        given["object"] = CONTEXT_CHANNELS["object"]
+    if demos.speech is not None:
+        given["speech"] = CONTEXT_CHANNELS["speech"]
+    triggers = task_triggers(np.array([d.context for d in demonstrations]), result.labels, result.n_tasks, given)
     shares = result.memberships[:, result.columns]  # each demonstration's membership in each task found
     certainty = shares[np.arange(len(demos)), result.labels]
     out = {"file": str(args.file), "variant": args.variant, "demonstrations": len(demos),
            "tasks_found": result.n_tasks, "labels": [int(v) for v in result.labels], "framings": framings,
            "certainty": [round(float(c), 4) for c in certainty],
+           "triggers": [t.trigger for t in triggers],
            "ari": None if demos.labels is None else adjusted_rand_index(demos.labels, result.labels)}
     print(f"{len(demos)} demonstrations of {args.file}: {result.n_tasks} tasks found"
           + ("" if out["ari"] is None else f", ARI {out['ari']:.3f} against the labels"))
-    print(f"{'task':>4} {'members':>7} {'framing':>8}  demonstrations")
+    print(f"{'task':>4} {'members':>7} {'framing':>8} {'trigger':>7}  demonstrations")
     for t in range(result.n_tasks):
         members = np.flatnonzero(result.labels == t)
         named = [demos.labels[i] for i in members] if demos.labels is not None else members.tolist()
-        print(f"{t:>4} {len(members):>7} {framings[t]:>8}  {', '.join(map(str, named))}")
+        print(f"{t:>4} {len(members):>7} {framings[t]:>8} {triggers[t].trigger:>7}  {', '.join(map(str, named))}")
+    print(f"trigger: what tells a task from the others, of the context channels in {args.file} ({', '.join(given)})")
     hesitant = np.flatnonzero(certainty < HESITANT)
     print(f"certainty (membership in its own task): median {np.median(certainty):.2f}, lowest {certainty.min():.2f}; "
           f"{len(hesitant)} below {HESITANT}" + (":" if len(hesitant) else ""))
@@ -327,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     gr.add_argument("file")
     gr.add_argument("--variant", default="default", choices=["default", "paper"])
     gr.add_argument("--seed", type=non_negative_int, default=0, help="draws the initial memberships")
-    gr.add_argument("--json", default=None, help="write tasks_found, labels, framings and ari here")
+    gr.add_argument("--json", default=None, help="write the tasks found, labels, framings, triggers, certainties, ARI")
     gr.add_argument("--record", default=None, help="write the grouping's Rerun recording here (.rrd)")
     gr.add_argument("--incremental", action="store_true",
                     help="as if they arrived one at a time in the file's order: regroup after each")

@@ -191,3 +191,42 @@ def test_real_handwriting_is_grouped_by_letter(tmp_path, takes):
         demos = read_demonstrations(path)
         result, _, _ = group_recorded(demos, learner_config("default").grouping, np.random.default_rng(0))
         assert result.n_tasks == 5 and _same_partition(result.labels, demos.labels), chosen
+
+
+def test_group_reports_what_triggers_each_task_found_over_many_random_task_sets(tmp_path, capsys):
+    """Random task sets saved as files with each demonstration's object and what was heard (3 and 5 tasks,
+    8 demonstrations, seeds 0-4): each task found is reported triggered by its true trigger, and a file with
+    no context but where the hand starts, every path starting at one place, reports none."""
+    from imitlang.evaluation.dataset import make_demonstrations
+    from imitlang.evaluation.oracle import OracleHearing
+    from imitlang.evaluation.sweep import Run
+    from imitlang.numerics.seeds import SeedStreams
+
+    right = total = 0
+    for n_tasks in (3, 5):
+        for seed in range(5):
+            scenario = Run(n_tasks, 8, 1.0, "default", "oracle", seed).scenario()
+            demos, plan = make_demonstrations(scenario, OracleHearing(scenario.trigger_words),
+                                              SeedStreams.from_seed(seed))
+            extra = {f"object_{i:03d}": d.object_position for i, d in enumerate(demos)}
+            extra.update({f"speech_{i:03d}": d.speech for i, d in enumerate(demos)})
+            path = _npz(tmp_path / f"{n_tasks}-{seed}.npz", [d.positions for d in demos], [t.name for t in plan],
+                        **extra)
+            out = tmp_path / "out.json"
+            assert main(["group", str(path), "--json", str(out)]) == 0
+            result = json.loads(out.read_text())
+            kinds = {t.name: "speech" if t.trigger_word else "hand" if t.hand_start else "object"
+                     for t in scenario.tasks}
+            labels = np.array(result["labels"])
+            for k, trigger in enumerate(result["triggers"]):
+                names = [plan[i].name for i in np.flatnonzero(labels == k)]
+                right += trigger == kinds[max(set(names), key=names.count)]
+                total += 1
+    assert right >= 0.95 * total, (right, total)  # measured 40 of 40 (and 80 of 80 with 8 tasks added)
+    assert "trigger" in capsys.readouterr().out
+    rng = np.random.default_rng(2)
+    paths, labels = _strokes(rng, 4)  # hand paths alone, each starting within 0.05 of the origin
+    paths = [p - p[0] + rng.normal(0, 0.05, 2) for p in paths]
+    out = tmp_path / "strokes.json"
+    assert main(["group", str(_npz(tmp_path / "d.npz", paths, labels)), "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["triggers"] == ["-"] * 3

@@ -36,6 +36,7 @@ from scipy.special import gammaln
 
 __all__ = [
     "TaskRegions",
+    "channel_concentration",
     "fit_task_regions",
     "log_relevance",
     "select_task",
@@ -166,21 +167,36 @@ def select_task(regions: TaskRegions, context: np.ndarray) -> int:
     return int(np.argmax(log_relevance(regions, context)))
 
 
+def channel_concentration(regions: TaskRegions, dims: slice | np.ndarray) -> np.ndarray:
+    """How concentrated each task's regions are in some context dimensions, in nats.
+
+    Half the mean log ratio of the pooled variance to the task's variance over
+    ``dims``: 0 when the task's members' values there are as varied as all
+    demonstrations', large when they all lie close together (the channel
+    tells the task from the others).
+
+    Returns
+    -------
+    concentration : array, shape (n_tasks,)
+    """
+    ratio = regions.pooled_variance[dims][None, :] / regions.variances[:, dims]
+    return 0.5 * np.mean(np.log(ratio), axis=1)
+
+
 def speech_concentration(regions: TaskRegions, speech_dims: slice | np.ndarray) -> np.ndarray:
     """How concentrated each task's speech regions are, in nats (a diagnostic).
 
-    Half the mean log ratio of the pooled variance to the task's variance over
-    the speech dimensions: 0 when the task's members heard sounds as varied as
-    all sounds heard, large when they all heard the same word. The learner's
-    verdict on speech is :func:`speech_switch_fraction` or
+    :func:`channel_concentration` over the speech dimensions: 0 when the
+    task's members heard sounds as varied as all sounds heard, large when
+    they all heard the same word. The learner's verdict on speech is
+    :func:`speech_switch_fraction` or
     :func:`imitlang.learning.sharing.speech_trigger_evidence`, not this.
 
     Returns
     -------
     concentration : array, shape (n_tasks,)
     """
-    ratio = regions.pooled_variance[speech_dims][None, :] / regions.variances[:, speech_dims]
-    return 0.5 * np.mean(np.log(ratio), axis=1)
+    return channel_concentration(regions, speech_dims)
 
 
 def speech_switch_fraction(
