@@ -210,19 +210,23 @@ def bench_scaling(sizes: tuple[int, ...], budget_s: float, progress, seed: int =
                                           lambda r: r["candidates_ms"] + r["differences_ms"]) for s in sets}}
 
 
-def bench_incremental(n_held: int = 100) -> dict:
+def bench_incremental(n_held: int = 100, repeat: int = 3) -> dict:
     """One arrival after ``n_held`` demonstrations (paper2010's tasks): :func:`imitlang.learning.grouping.regroup`
-    from the grouping of those held, against grouping all of them from scratch."""
+    from the grouping of those held, against grouping all of them from scratch (the median of ``repeat``
+    timings of each)."""
     config = learner_config("default").grouping
     demos, _ = _demonstrations(_paper2010(n_held // 5 + 1))
     held = demos[:n_held + 1]
     previous = group(held[:-1], config, np.random.default_rng(0))
-    t = time.perf_counter()
-    regroup(held, previous, config, np.random.default_rng(1))
-    add = time.perf_counter() - t
-    t = time.perf_counter()
-    group(held, config, np.random.default_rng(0))
-    batch = time.perf_counter() - t
+    adds, batches = [], []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        regroup(held, previous, config, np.random.default_rng(1))
+        adds.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        group(held, config, np.random.default_rng(0))
+        batches.append(time.perf_counter() - t)
+    add, batch = float(np.median(adds)), float(np.median(batches))
     return {"incremental_add_ms": 1e3 * add, "grouping_ms": 1e3 * batch, "incremental_held": n_held,
             "incremental_vs_grouping": add / batch}
 

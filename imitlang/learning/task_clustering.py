@@ -59,6 +59,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+from threadpoolctl import threadpool_limits
 
 from imitlang.numerics.clustering import kmeans_rows
 
@@ -211,6 +212,13 @@ def spectral_tasks(policy: np.ndarray, context: np.ndarray | None,
     n = len(policy)
     if n < 2:
         raise ValueError(f"grouping needs at least 2 demonstrations, got {n}")
+    with threadpool_limits(1, user_api="blas"):  # eigenproblems of at most a few hundred: threads only cost
+        return _spectral_tasks(policy, context, neighbourhoods, context_floor, n_tasks)
+
+
+def _spectral_tasks(policy, context, neighbourhoods, context_floor, n_tasks) -> TaskClusters:
+    """:func:`spectral_tasks`, its arguments checked."""
+    n = len(policy)
     best = None
     for k in (k for k in neighbourhoods if k < n):
         affinity = task_affinity(policy, context, k, context_floor)
