@@ -414,17 +414,22 @@ def test_the_default_learner_does_not_take_a_task_beside_word_tasks_for_a_word_t
     fraction judges speech to trigger it; the default's verdict, from the evidence that the task shares its scene
     with a task it is told from by what is heard, does not."""
     sets = [(n_tasks, seed) for n_tasks in (3, 5) for seed in range(10)]
-    switch = _speech_verdicts_wrong(dataclasses.replace(learner_config("default"), speech_verdict="switch"), sets)
-    evidence = _speech_verdicts_wrong(learner_config("default"), sets)
+    def wrong(verdict):
+        return _speech_verdicts_wrong(dataclasses.replace(learner_config("default"), speech_verdict=verdict), sets)
+
+    switch, scene, sounds = wrong("switch"), wrong("scene"), wrong("scene-sounds")
     assert switch["scene"] >= 2, switch  # measured 3 (3 tasks seed 0, 5 tasks seed 1 twice)
-    assert evidence == {"word": 0, "scene": 0}, evidence
+    assert scene["scene"] == 0 and sounds["scene"] == 0, (scene, sounds)
+    # the scene term alone misses word tasks whose four scenes differ by chance (measured 4: two 3-task sets,
+    # each with two word tasks); the sounds term finds them with the oracle's sounds (docs/algorithm.md)
+    assert scene["word"] <= 6 and sounds["word"] == 0, (scene, sounds)
 
 
 def test_learner_config_refuses_an_unknown_speech_verdict():
     with pytest.raises(ValueError, match="speech_verdict must be one of switch, scene, scene-sounds"):
         dataclasses.replace(learner_config("default"), speech_verdict="switched")
     assert learner_config("paper").speech_verdict == "switch"
-    assert learner_config("default").speech_verdict == "scene-sounds"
+    assert learner_config("default").speech_verdict == "scene"
 
 
 def test_learner_config_names():

@@ -265,39 +265,44 @@ WORD_TASKS = [True, True, True, False, False]
 
 
 def test_a_task_beside_word_tasks_is_not_judged_triggered_by_their_words_over_many_seeds():
-    """The switch fraction's failure: another task's word, heard in the object task's scene, switches it."""
+    """The switch fraction's failure: another task's word, heard in the object task's scene, switches it. The
+    scene term alone halves it where the object and hand regions touch the word tasks' scene (four
+    demonstrations: chance makes them look shared); the sounds term removes most of what is left."""
     from imitlang.learning.sharing import speech_background_regions, speech_trigger_evidence
 
     sp = CONTEXT_CHANNELS["speech"]
-    switch_wrong, evidence_wrong = np.zeros(5, int), np.zeros(5, int)
+    switch_wrong, scene_wrong, evidence_wrong = np.zeros(5, int), np.zeros(5, int), np.zeros(5, int)
     for seed in range(40):
         contexts, labels = contexts_beside_words(np.random.default_rng(seed))
         first = fit_shared_regions(contexts, labels, 5, CONTEXT_CHANNELS)
         _, _, switch = speech_background_regions(first, contexts, labels, sp, 0.4)
-        _, evidence = speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS)
         switch_wrong += switch != WORD_TASKS
-        evidence_wrong += evidence != WORD_TASKS
+        scene_wrong += speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS)[1] != WORD_TASKS
+        evidence_wrong += speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS, sounds_apart=True)[1] \
+            != WORD_TASKS
     assert switch_wrong[3] >= 30 and switch_wrong[4] >= 15, switch_wrong  # measured 38 and 23 of 40
+    assert scene_wrong[:3].sum() == 0 and scene_wrong.sum() < 0.8 * switch_wrong.sum(), scene_wrong  # 46 vs 61
     assert evidence_wrong.sum() <= 8, evidence_wrong  # measured 5: the object task 4 times, the hand task once
 
 
 def test_the_evidence_verdict_finds_the_word_tasks_of_paper2010_like_contexts_over_many_seeds():
     from imitlang.learning.sharing import speech_trigger_evidence
 
-    right = 0
+    right = {False: 0, True: 0}  # the scene term alone, and with the sounds term
     for seed in range(20):
         contexts, labels, _ = _paper2010_like_contexts(np.random.default_rng(seed))
-        log_bf, triggers = speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS)
-        assert np.array_equal(triggers, log_bf > 0)
-        right += triggers.tolist() == WORD_TASKS
-    assert right >= 19, right
+        for sounds_apart in right:
+            log_bf, triggers = speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS, sounds_apart=sounds_apart)
+            assert np.array_equal(triggers, log_bf > 0)
+            right[sounds_apart] += triggers.tolist() == WORD_TASKS
+    assert min(right.values()) >= 19, right
 
 
 def test_a_task_split_in_two_keeps_its_verdict_in_both_halves_over_many_seeds():
     """As a grouping that splits a task gives it: a word task's halves hear one word, an object task's random sounds."""
     from imitlang.learning.sharing import speech_background_regions, speech_trigger_evidence
 
-    switch_wrong = evidence_wrong = 0
+    switch_wrong = evidence_wrong = scene_wrong = 0
     for seed in range(20):
         contexts, labels = contexts_beside_words(np.random.default_rng(seed), object_box=((-1.95, -1.2), (0.5, 1.25)),
                                                  hand_box=((0.5, 1.0), (-1.1, -0.85)), n=8)
@@ -308,9 +313,12 @@ def test_a_task_split_in_two_keeps_its_verdict_in_both_halves_over_many_seeds():
             first = fit_shared_regions(contexts, split, 6, CONTEXT_CHANNELS)
             switch_wrong += int(np.sum(speech_background_regions(first, contexts, split, CONTEXT_CHANNELS["speech"],
                                                                  0.4)[2] != truth))
-            evidence_wrong += int(np.sum(speech_trigger_evidence(contexts, split, 6, CONTEXT_CHANNELS)[1] != truth))
+            evidence_wrong += int(np.sum(speech_trigger_evidence(contexts, split, 6, CONTEXT_CHANNELS,
+                                                                 sounds_apart=True)[1] != truth))
+            scene_wrong += int(np.sum(speech_trigger_evidence(contexts, split, 6, CONTEXT_CHANNELS)[1] != truth))
     assert switch_wrong >= 60, switch_wrong  # measured 88 of 360 verdicts
     assert evidence_wrong <= 3, evidence_wrong  # measured 0
+    assert scene_wrong <= 5, scene_wrong  # measured 2
 
 
 def test_speech_triggers_no_task_alone_in_its_scene_and_the_speech_channel_is_required():

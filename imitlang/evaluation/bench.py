@@ -55,6 +55,10 @@ they come with the ``bench`` and ``dev`` extras.
   is compared);
 - ``speech_encode_ms``: one utterance, recorded-speech settings, the
   default encoder (MFCC and PLP cepstra, DTW to the k prototypes);
+- ``speech_seed_s``: the whole hearing of one paper2010 seed (the environment, the prototypes, every
+  demonstration's and scene's utterance; recorded words 1, 5, 9 as for ``speech_encode_ms``, named in
+  ``speech_seed_utterances``): making the seed's demonstrations and scenes with that hearing, less with the
+  oracle's;
 - ``evaluate_seed_s``: one paper2010 seed in this process after a warm-up
   seed, synthesizer speech (hearing, grouping, 20 reproductions);
 - ``run_seed0_s``: ``imitlang run --seed 0`` from the command to its exit,
@@ -357,6 +361,29 @@ def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path |
             "dtw_frames": [len(a), len(b)], "dtw_dims": int(a.shape[1])}
 
 
+def bench_speech_seed(speech_dir: str | Path | None = None) -> dict:
+    """The whole hearing of one paper2010 seed: the environment, the prototypes, every demonstration's and every
+    scene's utterance (recorded words 1, 5, 9 of ``speech_dir`` or FSDD when present, else the synthesizer), as
+    the time of making the seed's demonstrations and scenes with that hearing less the time with the oracle's,
+    after one warm-up."""
+    from .dataset import make_scenes
+
+    folder = Path(speech_dir) if speech_dir else (FSDD if FSDD.is_dir() else None)
+    scenario = _paper2010() if folder is None else _paper2010().with_trigger_words(["1", "5", "9"])
+
+    def seed_s(speech):
+        t = time.perf_counter()
+        hearing = make_hearing(scenario, speech, folder if speech == "audio" else None)
+        streams = SeedStreams.from_seed(0)
+        make_demonstrations(scenario, hearing, streams)
+        list(make_scenes(scenario, hearing, streams))
+        return time.perf_counter() - t
+
+    seed_s("audio")  # warm-up: the compiled DTW, the files read
+    return {"speech_seed_s": seed_s("audio") - seed_s("oracle"),
+            "speech_seed_utterances": "synthesizer" if folder is None else str(folder)}
+
+
 def bench_evaluate_seed() -> dict:
 
 
@@ -428,6 +455,9 @@ def print_table(r: dict, out=sys.stdout) -> None:
         ("  ratio ours / dtaidistance", f"{r['dtw_vs_dtaidistance_ratio']:.2f}", "<= 1.5"),
         (f"speech encode, recorded settings ({r['speech_utterance_s']:.2f} s utterances)",
          f"{r['speech_encode_ms']:.2f} ms", "<= 3 ms"),
+        ("the hearing of one paper2010 seed" + (" (synthesizer)" if r["speech_seed_utterances"] == "synthesizer"
+                                                else ", recorded words 1, 5, 9"),
+         f"{r['speech_seed_s']:.1f} s", ""),
         ("evaluate one paper2010 seed (synthesizer)", f"{r['evaluate_seed_s']:.1f} s", "<= 4 s"),
         ("imitlang run --seed 0", "-" if r.get("run_seed0_s") is None else f"{r['run_seed0_s']:.1f} s", "<= 15 s"),
     ]
@@ -486,6 +516,7 @@ def run_bench(repeat: int = 20, seed: int = 0, quick: bool = False, json_path: s
     results.update(bench_local_fit(learner, rng, 200))
     progress("speech")
     results.update(bench_speech(rng, 10 if quick else repeat))
+    results.update(bench_speech_seed())
     progress("one evaluate seed")
     results.update(bench_evaluate_seed())
     results["run_seed0_s"] = None

@@ -494,7 +494,7 @@ def speech_trigger_evidence(
     channels: dict[str, slice],
     prior: RegionPrior = RegionPrior(),
     speech: str = "speech",
-    sounds_apart: bool = True,
+    sounds_apart: bool = False,
     max_rounds: int = 5,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Whether what is said triggers each task: a Bayes factor from a model of the context (II-D).
@@ -542,15 +542,16 @@ def speech_trigger_evidence(
     marginalised over ``prior.scale_grid`` (:func:`_mixture_evidence`), since a
     word's sounds are tight and random sounds are not.
 
-    The scene term alone misses word tasks with few demonstrations whose
-    scenes differ by chance, and takes an object task whose region touches
-    the word tasks' scene for a word task; the sounds term mends both. It
-    models the untriggered tasks' sounds as one Gaussian: where the hearing
-    places other words near a trigger word's prototype (a soft assignment
-    over the trigger words, heard from another voice), that background
-    explains a word task's sounds as well as a region of their own, and
-    the term turns right verdicts wrong (``docs/algorithm.md``, "The
-    default's speech verdict").
+    The scene term alone (the default) misses word tasks with few
+    demonstrations whose scenes differ by chance, and takes an object task
+    whose region touches the word tasks' scene for a word task; the sounds
+    term mends both with the oracle's sounds. But it models the untriggered
+    tasks' sounds as one Gaussian: where the hearing places other words
+    near a trigger word's prototype (a soft assignment over the trigger
+    words, heard from a real voice), that background explains a word
+    task's sounds as well as a region of their own, and the term turns
+    right verdicts wrong (``docs/algorithm.md``, "The default's speech
+    verdict").
 
     Parameters
     ----------
