@@ -429,7 +429,7 @@ def test_learner_config_refuses_an_unknown_speech_verdict():
     with pytest.raises(ValueError, match="speech_verdict must be one of switch, scene, scene-sounds"):
         dataclasses.replace(learner_config("default"), speech_verdict="switched")
     assert learner_config("paper").speech_verdict == "switch"
-    assert learner_config("default").speech_verdict == "scene"
+    assert learner_config("default").speech_verdict == "scene-sounds"
 
 
 def test_learner_config_names():

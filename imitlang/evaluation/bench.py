@@ -91,7 +91,7 @@ from imitlang.speech.sources import WavDirectorySource, make_source
 from imitlang.world.random_scenario import random_scenario
 from imitlang.world.scenario import load_scenario
 
-from .dataset import make_demonstrations
+from .dataset import make_demonstrations, make_scenes
 from .experiment import run_seed
 from .metrics import adjusted_rand_index
 from .oracle import OracleHearing
@@ -366,8 +366,6 @@ def bench_speech_seed(speech_dir: str | Path | None = None) -> dict:
     scene's utterance (recorded words 1, 5, 9 of ``speech_dir`` or FSDD when present, else the synthesizer), as
     the time of making the seed's demonstrations and scenes with that hearing less the time with the oracle's,
     after one warm-up."""
-    from .dataset import make_scenes
-
     folder = Path(speech_dir) if speech_dir else (FSDD if FSDD.is_dir() else None)
     scenario = _paper2010() if folder is None else _paper2010().with_trigger_words(["1", "5", "9"])
 

@@ -142,7 +142,7 @@ VARIANTS: dict[str, LearnerConfig] = {
             difference="median",
         ),
         regions="shared",
-        speech_verdict="scene",
+        speech_verdict="scene-sounds",
         speech_background=True,
     ),
 }

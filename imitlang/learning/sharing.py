@@ -494,7 +494,7 @@ def speech_trigger_evidence(
     channels: dict[str, slice],
     prior: RegionPrior = RegionPrior(),
     speech: str = "speech",
-    sounds_apart: bool = False,
+    sounds_apart: bool = True,
     max_rounds: int = 5,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Whether what is said triggers each task: a Bayes factor from a model of the context (II-D).
@@ -542,10 +542,11 @@ def speech_trigger_evidence(
     marginalised over ``prior.scale_grid`` (:func:`_mixture_evidence`), since a
     word's sounds are tight and random sounds are not.
 
-    The scene term alone (the default) misses word tasks with few
-    demonstrations whose scenes differ by chance, and takes an object task
+    The scene term alone misses word tasks with few demonstrations whose
+    scenes differ by chance (a person teaching two words, three
+    demonstrations each, at random placements), and takes an object task
     whose region touches the word tasks' scene for a word task; the sounds
-    term mends both with the oracle's sounds. But it models the untriggered
+    term mends both where a word's sounds are alike. But it models the untriggered
     tasks' sounds as one Gaussian: where the hearing places other words
     near a trigger word's prototype (a soft assignment over the trigger
     words, heard from a real voice), that background explains a word

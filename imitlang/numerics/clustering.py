@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["kmedoids", "kmeans_rows", "spectral_clusters"]
+__all__ = ["kmedoids", "kmeans_rows", "normalised_neighbour_affinity", "spectral_clusters"]
 
 
 def _check_distances(distances, k):
@@ -181,6 +181,28 @@ def kmeans_rows(u, k, rng, n_restarts, max_iter=100, init="rows"):
     return best[1]
 
 
+def normalised_neighbour_affinity(distances: np.ndarray, n_neighbors: int = 10) -> np.ndarray:
+    """``D^-1/2 A D^-1/2`` of the locally scaled affinity on the k-nearest-neighbour graph, shape (n, n).
+
+    ``A_ij = exp(-d_ij^2 / (sigma_i sigma_j))``, ``sigma_i`` the distance of
+    item i to its ``n_neighbors``-th nearest (clipped to n - 1; ties by
+    index), kept only between items among each other's ``n_neighbors``
+    nearest (symmetrised), zero diagonal; ``D`` its degrees. The graph of
+    :func:`spectral_clusters` (Zelnik-Manor and Perona 2004).
+    """
+    d = np.asarray(distances, dtype=float)
+    n = d.shape[0]
+    nn = int(min(max(1, n_neighbors), n - 1))
+    order = np.argsort(d, axis=1, kind="stable")
+    sigma = np.maximum(d[np.arange(n), order[:, nn]], 1e-12)
+    near = np.zeros((n, n), dtype=bool)
+    near[np.repeat(np.arange(n), nn), order[:, 1:nn + 1].ravel()] = True
+    affinity = np.exp(-d ** 2 / np.outer(sigma, sigma)) * (near | near.T)
+    np.fill_diagonal(affinity, 0.0)
+    degree = np.maximum(affinity.sum(axis=1), 1e-300)
+    return affinity / np.sqrt(np.outer(degree, degree))
+
+
 def spectral_clusters(distances, k=3, *, rng, n_neighbors=10, n_restarts=10):
     """Spectral clustering of a distance matrix on its k-nearest-neighbour graph.
 
@@ -228,16 +250,7 @@ def spectral_clusters(distances, k=3, *, rng, n_neighbors=10, n_restarts=10):
     if k == 1 or n <= k:
         labels = np.zeros(n, dtype=int) if k == 1 else np.arange(n)
     else:
-        nn = int(min(max(1, n_neighbors), n - 1))
-        order = np.argsort(d, axis=1, kind="stable")
-        sigma = np.maximum(d[np.arange(n), order[:, nn]], 1e-12)
-        near = np.zeros((n, n), dtype=bool)
-        near[np.repeat(np.arange(n), nn), order[:, 1:nn + 1].ravel()] = True
-        affinity = np.exp(-d ** 2 / np.outer(sigma, sigma)) * (near | near.T)
-        np.fill_diagonal(affinity, 0.0)
-        degree = np.maximum(affinity.sum(axis=1), 1e-300)
-        lap = affinity / np.sqrt(np.outer(degree, degree))
-        _, vectors = np.linalg.eigh(lap)
+        _, vectors = np.linalg.eigh(normalised_neighbour_affinity(d, n_neighbors))
         u = vectors[:, -k:]
         u = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
         labels = kmeans_rows(u, k, rng, n_restarts)
