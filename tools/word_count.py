@@ -9,7 +9,10 @@ is compared with W:
 * ``gap``: the count after the largest gap of the normalised Laplacian's eigenvalues (as the default's
   grouping counts its tasks, ``learning.task_clustering``), over counts 2 to ``n / 3``;
 * ``gap+1``: the same with one more cluster allowed for the other words and silence (a count of W or W + 1
-  is right).
+  is right);
+* ``self-tuning``: the count of the default's task clustering run on the same DTW distances
+  (``learning.task_clustering.spectral_tasks``: dense local-scaling affinity, K 1 to 7 with its size rule, the
+  largest eigengap), W or W + 1 counted right.
 
 Printed: per W the fraction of seeds each candidate counts right, and the counts found. The source is the
 synthesizer (trigger words drawn from ``world.vocabulary``) or a folder of recordings (``--speech-dir``: its
@@ -30,6 +33,7 @@ import time
 import numpy as np
 
 from imitlang.evaluation.options import parse_seeds as seed_list
+from imitlang.learning.task_clustering import spectral_tasks
 from imitlang.numerics.clustering import normalised_neighbour_affinity
 from imitlang.speech.prototypes import SpeechEncoder
 from imitlang.speech.sources import make_source
@@ -50,23 +54,30 @@ def main() -> None:
     parser.add_argument("--environment", type=int, default=50, help="sounds sampled (default %(default)s)")
     parser.add_argument("--speech-dir", default=None)
     args = parser.parse_args()
-    source = make_source("directory", path=args.speech_dir) if args.speech_dir else make_source("synthesizer")
-    vocabulary = sorted(source.words()) if args.speech_dir else None
+    def new_source():  # a directory source gives each recording once: one source a seed
+        return make_source("directory", path=args.speech_dir) if args.speech_dir else make_source("synthesizer")
+
+    vocabulary = sorted(new_source().words()) if args.speech_dir else None
     started = time.time()
-    print("| W | gap right | gap counts | gap+1 right |\n|---|---|---|---|")
+    print("| W | gap right | gap counts | gap+1 right | self-tuning right (W or W + 1) | self-tuning counts |\n"
+          "|---|---|---|---|---|---|")
     for w in args.words:
-        counts = []
+        counts, tuned = [], []
         for seed in args.seeds:
-            rng = np.random.default_rng(seed)
+            rng, source = np.random.default_rng(seed), new_source()
             words = list(rng.choice(vocabulary, w, replace=False)) if vocabulary else random_words(w, rng)
             sounds = source.environment_sample(args.environment, words, rng)
             encoder = SpeechEncoder(k=w, **dict(source.encoder_options)).fit(sounds, np.random.default_rng(0))
             affinity = normalised_neighbour_affinity(encoder.cluster_distances_, encoder.n_neighbors)
             counts.append(eigengap_count(affinity, len(sounds) // 3))
-        tally = collections.Counter(counts)
-        print(f"| {w} | {sum(c == w for c in counts)}/{len(counts)} | "
-              f"{', '.join(f'{c}: {n}' for c, n in sorted(tally.items()))} | "
-              f"{sum(c in (w, w + 1) for c in counts)}/{len(counts)} |", flush=True)
+            tuned.append(int(spectral_tasks(encoder.cluster_distances_, None).labels.max()) + 1)
+
+        def tally(found):
+            return ", ".join(f"{c}: {n}" for c, n in sorted(collections.Counter(found).items()))
+
+        print(f"| {w} | {sum(c == w for c in counts)}/{len(counts)} | {tally(counts)} | "
+              f"{sum(c in (w, w + 1) for c in counts)}/{len(counts)} | "
+              f"{sum(c in (w, w + 1) for c in tuned)}/{len(tuned)} | {tally(tuned)} |", flush=True)
     print(f"({time.time() - started:.0f} s)")
 
 
