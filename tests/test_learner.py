@@ -408,11 +408,11 @@ def _speech_verdicts_wrong(config, sets):
     return wrong
 
 
-def test_the_default_learner_does_not_take_a_task_beside_word_tasks_for_a_word_task():
+def test_the_evidence_verdicts_do_not_take_a_task_beside_word_tasks_for_a_word_task():
     """Random task sets (3 and 5 tasks, 4 demonstrations, seeds 0-9), the true grouping given: where the object
     or the hand triggers a task, another task's word heard in its scene switches its selection, and the switch
-    fraction judges speech to trigger it; the default's verdict, from the evidence that the task shares its scene
-    with a task it is told from by what is heard, does not."""
+    fraction judges speech to trigger it; the verdicts from the evidence that the task shares its scene with a
+    task it is told from by what is heard do not."""
     sets = [(n_tasks, seed) for n_tasks in (3, 5) for seed in range(10)]
     def wrong(verdict):
         return _speech_verdicts_wrong(dataclasses.replace(learner_config("default"), speech_verdict=verdict), sets)
@@ -429,7 +429,7 @@ def test_learner_config_refuses_an_unknown_speech_verdict():
     with pytest.raises(ValueError, match="speech_verdict must be one of switch, scene, scene-sounds"):
         dataclasses.replace(learner_config("default"), speech_verdict="switched")
     assert learner_config("paper").speech_verdict == "switch"
-    assert learner_config("default").speech_verdict == "scene-sounds"
+    assert learner_config("default").speech_verdict == "switch"
 
 
 def test_learner_config_names():

@@ -277,9 +277,9 @@ def test_a_task_beside_word_tasks_is_not_judged_triggered_by_their_words_over_ma
         first = fit_shared_regions(contexts, labels, 5, CONTEXT_CHANNELS)
         _, _, switch = speech_background_regions(first, contexts, labels, sp, 0.4)
         switch_wrong += switch != WORD_TASKS
-        scene_wrong += speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS, sounds_apart=False)[1] \
+        scene_wrong += speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS)[1] != WORD_TASKS
+        evidence_wrong += speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS, sounds_apart=True)[1] \
             != WORD_TASKS
-        evidence_wrong += speech_trigger_evidence(contexts, labels, 5, CONTEXT_CHANNELS)[1] != WORD_TASKS
     assert switch_wrong[3] >= 30 and switch_wrong[4] >= 15, switch_wrong  # measured 38 and 23 of 40
     assert scene_wrong[:3].sum() == 0 and scene_wrong.sum() < 0.8 * switch_wrong.sum(), scene_wrong  # 46 vs 61
     assert evidence_wrong.sum() <= 8, evidence_wrong  # measured 5: the object task 4 times, the hand task once
@@ -313,9 +313,9 @@ def test_a_task_split_in_two_keeps_its_verdict_in_both_halves_over_many_seeds():
             first = fit_shared_regions(contexts, split, 6, CONTEXT_CHANNELS)
             switch_wrong += int(np.sum(speech_background_regions(first, contexts, split, CONTEXT_CHANNELS["speech"],
                                                                  0.4)[2] != truth))
-            evidence_wrong += int(np.sum(speech_trigger_evidence(contexts, split, 6, CONTEXT_CHANNELS)[1] != truth))
-            scene_wrong += int(np.sum(speech_trigger_evidence(contexts, split, 6, CONTEXT_CHANNELS,
-                                                              sounds_apart=False)[1] != truth))
+            evidence_wrong += int(np.sum(speech_trigger_evidence(contexts, split, 6, CONTEXT_CHANNELS,
+                                                                 sounds_apart=True)[1] != truth))
+            scene_wrong += int(np.sum(speech_trigger_evidence(contexts, split, 6, CONTEXT_CHANNELS)[1] != truth))
     assert switch_wrong >= 60, switch_wrong  # measured 88 of 360 verdicts
     assert evidence_wrong <= 3, evidence_wrong  # measured 0
     assert scene_wrong <= 5, scene_wrong  # measured 2

@@ -142,7 +142,6 @@ VARIANTS: dict[str, LearnerConfig] = {
             difference="median",
         ),
         regions="shared",
-        speech_verdict="scene-sounds",
         speech_background=True,
     ),
 }

@@ -494,7 +494,7 @@ def speech_trigger_evidence(
     channels: dict[str, slice],
     prior: RegionPrior = RegionPrior(),
     speech: str = "speech",
-    sounds_apart: bool = True,
+    sounds_apart: bool = False,
     max_rounds: int = 5,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Whether what is said triggers each task: a Bayes factor from a model of the context (II-D).

@@ -2,8 +2,9 @@
 
 A report for a person reading a grouping (``imitlang group``), from the
 quantities the learner selects with: the shared task regions
-(:func:`imitlang.learning.sharing.fit_shared_regions`) and the default's
-speech verdict (:func:`imitlang.learning.sharing.speech_trigger_evidence`).
+(:func:`imitlang.learning.sharing.fit_shared_regions`) and the speech
+verdict from the evidence, its scene and sounds terms
+(:func:`imitlang.learning.sharing.speech_trigger_evidence`).
 A task is speech-triggered when that verdict says so; otherwise its trigger
 is the scene channel in which the fewest other tasks share its region (the
 channel that tells it apart), of two such the one in which its region is
@@ -92,7 +93,8 @@ def task_triggers(
     sharing = {name: {t: len(group) for group in regions.shared[name] for t in group} for name in scene}
     probability = triggered = None
     if speech in channels:
-        log_bf, triggered = speech_trigger_evidence(contexts, labels, n_tasks, channels, prior, speech)
+        log_bf, triggered = speech_trigger_evidence(contexts, labels, n_tasks, channels, prior, speech,
+                                                    sounds_apart=True)
         probability = expit(log_bf)
     out = []
     for t in range(n_tasks):
