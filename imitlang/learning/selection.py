@@ -13,8 +13,8 @@ hand's start position, the object's position and the speech vector (see
 members agree closely (a narrow Gaussian) is one that triggers the task; that
 is how the learner finds, unaided, that speech matters for some tasks and not
 for others: here by whether other sounds switch the selection away from a
-task (:func:`speech_switch_fraction`, the task's *speech relevance* in the
-``paper`` variant); the default's verdict is the Bayes factor of
+task (:func:`speech_switch_fraction`, the task's *speech relevance*, both
+variants' verdict); candidates judge by the Bayes factor of
 :func:`imitlang.learning.sharing.speech_trigger_evidence`.
 
 The mean and variance of a task's data are the maximum-likelihood ones

@@ -31,13 +31,13 @@ evidence most are merged (the log Bayes factor of "one distribution" over
 
 Speech then follows the learner's own verdict on it: the tasks it does not
 trigger share one background speech region, each task it triggers has its
-own (:func:`with_background_channel`). The default's verdict comes from the
-same evidence (:func:`speech_trigger_evidence`): speech triggers a task when
-what is heard tells it apart from another task done in the same scene, the
-scene being the channels two tasks share. With the switch fraction's verdict
-instead (:func:`~imitlang.learning.selection.speech_switch_fraction`), the
-verdicts are taken again with the regions they give until they agree
-(:func:`speech_background_regions`).
+own (:func:`with_background_channel`). With the switch fraction's verdict
+(:func:`~imitlang.learning.selection.speech_switch_fraction`, both variants'
+default) the verdicts are taken again with the regions they give until they
+agree (:func:`speech_background_regions`). The candidate verdicts come from
+the same evidence (:func:`speech_trigger_evidence`): speech triggers a task
+when what is heard tells it apart from another task done in the same scene,
+the scene being the channels two tasks share.
 
 Every function here is pure; :func:`fit_shared_regions` returns the
 :class:`~imitlang.learning.selection.TaskRegions` that :func:`~imitlang.learning.selection.log_relevance`
