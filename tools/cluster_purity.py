@@ -70,7 +70,7 @@ from sklearn.cluster import spectral_clustering
 from sklearn.metrics import adjusted_rand_score
 
 from imitlang.evaluation.options import parse_seeds
-from imitlang.numerics.clustering import kmeans_rows, spectral_clusters
+from imitlang.numerics.clustering import kmeans_rows, neighbour_affinity, spectral_clusters
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.speech.dtw import pairwise_dtw
 from imitlang.speech.prototypes import SpeechEncoder
@@ -136,19 +136,6 @@ def environment(name, seed, fsdd, cache):
     return dc, words, encoder
 
 
-def project_affinity(d, n_neighbors):
-    """The affinity built inside ``spectral_clusters`` (local scaling, kNN graph, zero diagonal)."""
-    n = d.shape[0]
-    nn = int(min(max(1, n_neighbors), n - 1))
-    order = np.argsort(d, axis=1, kind="stable")
-    sigma = np.maximum(d[np.arange(n), order[:, nn]], 1e-12)
-    near = np.zeros((n, n), dtype=bool)
-    near[np.repeat(np.arange(n), nn), order[:, 1:nn + 1].ravel()] = True
-    affinity = np.exp(-d ** 2 / np.outer(sigma, sigma)) * (near | near.T)
-    np.fill_diagonal(affinity, 0.0)
-    return affinity
-
-
 def affinity_check(affinity, labels, k, rng, n_restarts):
     """True when the project's embedding of ``affinity``, clustered by the project's k-means with a
     generator in the state ``spectral_clusters`` got, gives the partition ``labels`` (up to the
@@ -190,7 +177,7 @@ def run_seed(name, seed, fsdd, cache):
     _, prototype_rng = seed_streams(seed)
     _, labels = spectral_clusters(dc, K, rng=prototype_rng, n_neighbors=encoder.n_neighbors,
                                   n_restarts=encoder.n_restarts)
-    affinity = project_affinity(dc, encoder.n_neighbors)
+    affinity = neighbour_affinity(dc, encoder.n_neighbors)
     check = affinity_check(affinity, labels, K, seed_streams(seed)[1], encoder.n_restarts)
     # one int from the seed's prototype stream (scikit-learn 1.9 refuses a Generator)
     random_state = int(seed_streams(seed)[1].integers(2 ** 31 - 1))

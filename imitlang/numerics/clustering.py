@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["kmedoids", "kmeans_rows", "normalised_neighbour_affinity", "spectral_clusters"]
+__all__ = ["kmedoids", "kmeans_rows", "neighbour_affinity", "normalised_neighbour_affinity", "spectral_clusters"]
 
 
 def _check_distances(distances, k):
@@ -181,14 +181,13 @@ def kmeans_rows(u, k, rng, n_restarts, max_iter=100, init="rows"):
     return best[1]
 
 
-def normalised_neighbour_affinity(distances: np.ndarray, n_neighbors: int = 10) -> np.ndarray:
-    """``D^-1/2 A D^-1/2`` of the locally scaled affinity on the k-nearest-neighbour graph, shape (n, n).
+def neighbour_affinity(distances: np.ndarray, n_neighbors: int = 10) -> np.ndarray:
+    """The locally scaled affinity on the k-nearest-neighbour graph of :func:`spectral_clusters`, shape (n, n).
 
     ``A_ij = exp(-d_ij^2 / (sigma_i sigma_j))``, ``sigma_i`` the distance of
     item i to its ``n_neighbors``-th nearest (clipped to n - 1; ties by
     index), kept only between items among each other's ``n_neighbors``
-    nearest (symmetrised), zero diagonal; ``D`` its degrees. The graph of
-    :func:`spectral_clusters` (Zelnik-Manor and Perona 2004).
+    nearest (symmetrised), zero diagonal (Zelnik-Manor and Perona 2004).
     """
     d = np.asarray(distances, dtype=float)
     n = d.shape[0]
@@ -199,6 +198,13 @@ def normalised_neighbour_affinity(distances: np.ndarray, n_neighbors: int = 10) 
     near[np.repeat(np.arange(n), nn), order[:, 1:nn + 1].ravel()] = True
     affinity = np.exp(-d ** 2 / np.outer(sigma, sigma)) * (near | near.T)
     np.fill_diagonal(affinity, 0.0)
+    return affinity
+
+
+def normalised_neighbour_affinity(distances: np.ndarray, n_neighbors: int = 10) -> np.ndarray:
+    """``D^-1/2 A D^-1/2`` of :func:`neighbour_affinity`, ``D`` its degrees, shape (n, n): the matrix whose
+    leading eigenvectors :func:`spectral_clusters` clusters."""
+    affinity = neighbour_affinity(distances, n_neighbors)
     degree = np.maximum(affinity.sum(axis=1), 1e-300)
     return affinity / np.sqrt(np.outer(degree, degree))
 
