@@ -49,6 +49,7 @@ from imitlang.io.recording import Recorder
 from imitlang.learning.demonstration import Demonstration, context_vector
 from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.numerics.seeds import SeedStreams
+from imitlang.speech.hearing import DemonstrationSounds
 from imitlang.speech.prototypes import encoder_from_settings
 from imitlang.speech.sound import Sound
 
@@ -72,6 +73,7 @@ class LearnerService:
         self.demos: dict[str, tuple[DemonstrationMessage, np.ndarray]] = {}
         self.sounds: dict[str, SoundMessage] = {}
         self.encoder = None
+        self.heard: DemonstrationSounds | None = None  # the grouped demonstrations' sounds, for selection
         self.tasks: list[LearnedTaskMessage] = []
         self.learned: LearnResult | None = None
         self.learned_ids: list[str] = []
@@ -193,7 +195,7 @@ class LearnerService:
                                  [f"prototype_{i}" for i in range(self.encoder.k)], prefix="speech/prototypes")
         return self.encoder
 
-    def heard(self, message) -> np.ndarray:
+    def speech_of(self, message) -> np.ndarray:
         """The speech vector of a demonstration or scene message, shape (k,)."""
         if message.speech is not None:
             return np.array(message.speech, float)
@@ -207,7 +209,7 @@ class LearnerService:
                                                self.demos, message, "demonstration"):
             return
         try:
-            speech = self.heard(message)
+            speech = self.speech_of(message)
             Demonstration(*message.arrays(), speech, id=message.id)  # validates shapes and values
         except ValueError as exc:
             self.bus.reject(item, str(exc))
@@ -270,8 +272,13 @@ class LearnerService:
             if self.setup.teaching:  # each learn request is one arrival
                 self.recorder.arrival_state(len(demos), state)
 
+        utterances = [None if m.speech is not None or m.utterance is None else
+                      Sound(np.asarray(m.utterance.samples, np.float32), m.utterance.sample_rate) for m, _ in received]
+        self.heard = (DemonstrationSounds.of(self.encoder, utterances)
+                      if self.learner.config.task_sounds else None)
         result = self.learner.learn(observe, incremental=self.setup.incremental,
-                                    arrival_observer=self.recorder.arrival_state)
+                                    arrival_observer=self.recorder.arrival_state,
+                                    sound_dissimilarities=None if self.heard is None else self.heard.among_themselves())
         if self.setup.teaching and states:
             self.recorded_steps = states[-1] + 1
         self.tasks = [
@@ -326,7 +333,7 @@ class LearnerService:
                             "not announced")
             return
         try:
-            speech = self.heard(scene)
+            speech = self.speech_of(scene)
         except ValueError as exc:
             self.bus.reject(item, str(exc))
             return
@@ -337,7 +344,10 @@ class LearnerService:
             self.bus.reply(item, self.selection)  # a resend: the same answer, the policy goes on
             return
         context = context_vector(np.array(scene.hand_start), np.array(scene.object_position), speech)
-        selection = self.learner.select(context)
+        sounds = None
+        if self.heard is not None and scene.speech is None and scene.utterance is not None:
+            sounds = self.heard.to(Sound(np.asarray(scene.utterance.samples, np.float32), scene.utterance.sample_rate))
+        selection = self.learner.select(context, sounds)
         # a fresh policy with the episode's own EM starts: a redone episode reproduces the same path
         self.policy = self.learner.policy(selection.task, scene.episode)
         self.episode, self.attempt = scene.episode, scene.attempt

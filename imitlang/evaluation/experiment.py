@@ -81,7 +81,7 @@ def run_seed(
     """
     observer = ExperimentObserver() if observer is None else observer
     if roles is None:
-        local = LocalLearner(grouper(method, len(scenario.tasks)), observer.grouping_state)
+        local = LocalLearner(grouper(method, len(scenario.tasks)), observer.grouping_state, hearing)
         roles = local, LocalRobot(local)
     elif method != "grouping":
         raise ValueError(f"method {method!r}: only the in-process learner groups with a baseline")

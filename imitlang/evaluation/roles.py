@@ -28,6 +28,7 @@ from imitlang.learning.grouping import GroupingState
 from imitlang.learning.ilogmr import ILOGMR
 from imitlang.learning.multitask_learner import Learner, LearnerConfig
 from imitlang.numerics.seeds import SeedStreams
+from imitlang.speech.hearing import DemonstrationSounds
 from imitlang.world.control import Episode, StopRule, reproduce
 from imitlang.world.ideal_shape import IdealShape
 from imitlang.world.simulated_robot import SimulatedRobot
@@ -171,6 +172,11 @@ class LocalLearner:
         Instead of the paper's grouping (:meth:`Learner.learn`).
     observer : callable, optional
         Receives every grouping state.
+    hearing : Hearing, optional
+        The experiment's hearing: its encoder, once fitted, is this learner's
+        own (the learner service fits the same one from the same sounds); with
+        it and the lesson's utterances, selection also compares a scene's
+        sound with each task's sounds (``LearnerConfig.task_sounds``).
 
     Attributes
     ----------
@@ -178,25 +184,34 @@ class LocalLearner:
         After :meth:`learn`.
     policy : ILOGMR
         The policy of the last scene's choice (:meth:`select`), for the robot.
+    heard : DemonstrationSounds or None
+        The lesson's utterances as the selection compares sounds with them.
     """
 
-    def __init__(self, grouper=None, observer: Callable[[GroupingState], None] | None = None) -> None:
+    def __init__(self, grouper=None, observer: Callable[[GroupingState], None] | None = None,
+                 hearing=None) -> None:
         self.grouper = grouper
         self.observer = observer
+        self.hearing = hearing
         self.learner: Learner | None = None
         self.policy: ILOGMR | None = None
+        self.heard: DemonstrationSounds | None = None
 
     def learn(self, lesson: Lesson) -> FoundTasks:
         self.learner = Learner(lesson.config, SeedStreams.from_seed(lesson.seed).learner, lesson.seed)
         for d in lesson.demonstrations:
             self.learner.add_demonstration(d)
-        result = self.learner.learn(self.observer, incremental=lesson.incremental, grouper=self.grouper)
+        self.heard = (DemonstrationSounds.of(getattr(self.hearing, "encoder", None), lesson.utterances)
+                      if lesson.config.task_sounds else None)
+        result = self.learner.learn(self.observer, incremental=lesson.incremental, grouper=self.grouper,
+                                    sound_dissimilarities=None if self.heard is None else self.heard.among_themselves())
         tasks = self.learner.tasks
         return FoundTasks(result.labels, result.n_tasks, result.certain_fraction(), [t.framing.name for t in tasks],
                           [t.speech_triggers for t in tasks], [t.speech_relevance for t in tasks])
 
     def select(self, scene: Scene) -> Choice:
-        selection = self.learner.select(scene.context)
+        sounds = None if self.heard is None or scene.sound is None else self.heard.to(scene.sound)
+        selection = self.learner.select(scene.context, sounds)
         # the episode's own EM starts (numerics.seeds.episode_rng), as the learner service draws them
         self.policy = self.learner.policy(selection.task, scene.episode)
         return Choice(selection.task, selection.framing.name)

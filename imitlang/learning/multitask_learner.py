@@ -30,6 +30,7 @@ from .sharing import (
     speech_trigger_evidence,
     with_background_channel,
 )
+from .task_sounds import task_sound_vectors
 
 __all__ = [
     "LearnerConfig", "SPEECH_VERDICTS", "VARIANTS", "LearnedTask", "Selection", "Learner", "learner_config", "Grouper",
@@ -94,6 +95,12 @@ class LearnerConfig:
     hearing : {"default", "printed"}
         How the learner hears (II-A): with the speech source's measured
         encoder, or as printed (:class:`imitlang.speech.prototypes.PrintedSpeechEncoder`).
+    task_sounds : bool
+        Once grouped, select with a second speech channel: each sound's
+        similarity to every found task's own demonstration sounds
+        (:mod:`imitlang.learning.task_sounds`), when the hearing gives the
+        sounds' dissimilarities (:meth:`Learner.learn`); needs shared regions.
+        The verdicts on speech stay those of the environment's speech vector.
     """
 
     name: str
@@ -109,8 +116,11 @@ class LearnerConfig:
     speech_switch_threshold: float = 0.4
     speech_background: bool = False
     hearing: str = "default"
+    task_sounds: bool = False
 
     def __post_init__(self) -> None:
+        if self.task_sounds and self.regions != "shared":
+            raise ValueError("task_sounds needs regions='shared'")
         if self.speech_verdict not in SPEECH_VERDICTS:
             raise ValueError(f"speech_verdict must be one of {', '.join(SPEECH_VERDICTS)}, got {self.speech_verdict!r}")
         if self.hearing not in ("default", "printed"):
@@ -143,6 +153,7 @@ VARIANTS: dict[str, LearnerConfig] = {
         ),
         regions="shared",
         speech_background=True,
+        task_sounds=True,
     ),
 }
 
@@ -227,6 +238,7 @@ class Learner:
     grouping: GroupingResult | None = None
     tasks: list[LearnedTask] = field(default_factory=list)
     regions: TaskRegions | None = None
+    task_sound_regions: TaskRegions | None = None
 
     def add_demonstration(self, demonstration: Demonstration) -> None:
         """Store a demonstration; the speech vectors of all must have one length."""
@@ -243,7 +255,7 @@ class Learner:
 
     def learn(self, observer: Callable[[GroupingState], None] | None = None, incremental: bool = False,
               arrival_observer: Callable[[int, GroupingState], None] | None = None,
-              grouper: Grouper | None = None) -> GroupingResult:
+              grouper: Grouper | None = None, sound_dissimilarities: np.ndarray | None = None) -> GroupingResult:
         """Group the demonstrations, find each task's framing and region.
 
         Parameters
@@ -263,6 +275,13 @@ class Learner:
             instead of the paper's grouping (II-C), e.g. a baseline of
             :mod:`imitlang.evaluation.baselines`; the framings, regions and
             speech verdicts are then found as for the grouping's result.
+        sound_dissimilarities : array, shape (n_demos, n_demos), optional
+            Dissimilarities between the demonstrations' sounds, in units of
+            the speech encoder's softmax temperature
+            (:meth:`imitlang.speech.prototypes.SpeechEncoder.dissimilarities`);
+            with ``config.task_sounds``, selection then also compares a
+            scene's sound with each task's own sounds
+            (:mod:`imitlang.learning.task_sounds`).
         """
         if grouper is not None:
             result = grouper(self.demonstrations, self.config.grouping, self.rng)
@@ -304,6 +323,9 @@ class Learner:
             triggers = relevance > self.config.speech_switch_threshold
         self.grouping = result
         self.regions = regions
+        self.task_sound_regions = None
+        if self.config.task_sounds and sound_dissimilarities is not None:
+            self.task_sound_regions = self._task_sound_regions(contexts, result, triggers, sound_dissimilarities)
         self.tasks = [
             LearnedTask(
                 index=t,
@@ -318,14 +340,47 @@ class Learner:
         ]
         return result
 
+    def _task_sound_regions(self, contexts: np.ndarray, result: GroupingResult, triggers: np.ndarray,
+                            dissimilarities: np.ndarray) -> TaskRegions:
+        """Shared regions over the context and the task-sound channel, the untriggered tasks'
+        speech in one background region in both speech channels."""
+        d = np.asarray(dissimilarities, dtype=float)
+        if d.shape != (len(contexts), len(contexts)):
+            raise ValueError(f"sound_dissimilarities must have shape {(len(contexts),) * 2}, got {d.shape}")
+        vectors = task_sound_vectors(d, result.labels, result.n_tasks, leave_own=True)
+        extended = np.hstack([contexts, vectors])
+        n_context = contexts.shape[1]
+        channels = {**CONTEXT_CHANNELS, "speech": slice(SPEECH_DIMS.start, n_context),
+                    "task sounds": slice(n_context, None)}
+        regions = fit_shared_regions(extended, result.labels, result.n_tasks, channels, self.config.region_prior)
+        if self.config.speech_background and not triggers.all():
+            for channel in ("speech", "task sounds"):
+                regions = with_background_channel(regions, extended, result.labels, channel, channels[channel],
+                                                  np.flatnonzero(~triggers), self.config.region_prior)
+        return regions
+
     def _check_learned(self) -> None:
         if self.regions is None:
             raise RuntimeError("the learner has not grouped its demonstrations yet")
 
-    def select(self, context: np.ndarray) -> Selection:
-        """The task to reproduce in a scene with this context (II-D)."""
+    def select(self, context: np.ndarray, sound_dissimilarities: np.ndarray | None = None) -> Selection:
+        """The task to reproduce in a scene with this context (II-D).
+
+        Parameters
+        ----------
+        context : array, shape (4 + n_speech,)
+        sound_dissimilarities : array, shape (n_demos,), optional
+            Of the scene's sound to each demonstration's sound (as in
+            :meth:`learn`); with the task-sound regions learned, the selection
+            uses them.
+        """
         self._check_learned()
-        scores = log_relevance(self.regions, context)
+        if self.task_sound_regions is not None and sound_dissimilarities is not None:
+            d = np.asarray(sound_dissimilarities, dtype=float)[None, :]
+            vector = task_sound_vectors(d, self.grouping.labels, self.grouping.n_tasks)[0]
+            scores = log_relevance(self.task_sound_regions, np.concatenate([np.asarray(context, float), vector]))
+        else:
+            scores = log_relevance(self.regions, context)
         t = int(np.argmax(scores))
         return Selection(t, self.tasks[t].framing, scores)
 

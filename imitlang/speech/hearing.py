@@ -21,9 +21,49 @@ from typing import Protocol
 
 import numpy as np
 
+from .dtw import pairwise_dtw
 from .prototypes import PrintedSpeechEncoder, SpeechEncoder, encoder_settings
 
-__all__ = ["Hearing", "AudioHearing"]
+__all__ = ["Hearing", "AudioHearing", "DemonstrationSounds"]
+
+
+class DemonstrationSounds:
+    """The sounds heard during the demonstrations, as a learner compares later sounds with them.
+
+    What :mod:`imitlang.learning.task_sounds` needs from the hearing: the
+    dissimilarities of the demonstrations' sounds among themselves (for
+    :meth:`imitlang.learning.multitask_learner.Learner.learn`) and of a
+    scene's sound to each of them (for ``Learner.select``), in units of the
+    encoder's softmax temperature
+    (:meth:`~imitlang.speech.prototypes.SpeechEncoder.dissimilarities`).
+
+    Parameters
+    ----------
+    encoder : SpeechEncoder
+        Fitted.
+    sounds : sequence of Sound
+        Each demonstration's utterance, in the learner's order.
+    """
+
+    def __init__(self, encoder: SpeechEncoder, sounds) -> None:
+        self.encoder = encoder
+        self.references = [encoder.trajectory(s) for s in sounds]
+
+    @classmethod
+    def of(cls, encoder, sounds) -> "DemonstrationSounds | None":
+        """For an encoder that compares sounds (not the printed one) and a sound per demonstration; else None."""
+        if encoder is None or sounds is None or not hasattr(encoder, "dissimilarities") or any(
+                s is None for s in sounds):
+            return None
+        return cls(encoder, sounds)
+
+    def among_themselves(self) -> np.ndarray:
+        """Dissimilarities between the demonstrations' sounds, shape (n_demos, n_demos)."""
+        return pairwise_dtw(self.references) / (self.encoder.temperature * self.encoder.scale_)
+
+    def to(self, sound) -> np.ndarray:
+        """Dissimilarities of a new sound to each demonstration's sound, shape (n_demos,)."""
+        return self.encoder.dissimilarities([sound], self.references)[0]
 
 
 class Hearing(Protocol):

@@ -307,6 +307,29 @@ class SpeechEncoder:
         """Index (0..k-1) of the most similar prototype."""
         return int(np.argmin(self.distances(sound)))
 
+    def dissimilarities(self, sounds, references):
+        """DTW distances of sounds to reference sounds, in units of the softmax temperature.
+
+        What :mod:`imitlang.learning.task_sounds` compares a sound with a
+        task's own demonstration sounds by: ``dtw / (temperature * scale_)``,
+        the units in which :meth:`encode` compares a sound with a prototype.
+
+        Parameters
+        ----------
+        sounds : sequence of Sound, length n
+        references : sequence of arrays (n_frames_j, n_dims), length m
+            The references' encoding trajectories (:meth:`trajectory`), computed once.
+
+        Returns
+        -------
+        dissimilarities : array, shape (n, m)
+        """
+        self._check_fitted()
+        references = list(references)
+        unit = self.temperature * self.scale_
+        rows = [dtw_to_many(self.trajectory(s), references) / unit for s in sounds]
+        return np.array(rows, dtype=float).reshape(len(rows), len(references))
+
     def description(self):
         """JSON-able account of how the encoder hears (part of the results' ``speech`` field)."""
         return {
