@@ -74,6 +74,16 @@ def client_config(connect: str, timeout_ms: int = 30000, auth_dir: str | None = 
     return _common(config)
 
 
+def is_refusal(payload: bytes) -> bool:
+    """Whether an error reply is a role's refusal (an :class:`~imitlang.io.protocol.ErrorMessage`, JSON), rather
+    than the transport's own error reply, such as Zenoh's ``Timeout`` when the replier did not answer in time."""
+    try:
+        body = json.loads(payload)
+    except (ValueError, UnicodeDecodeError):
+        return False
+    return isinstance(body, dict) and "problem" in body
+
+
 class Service(Endpoint):
     """One role's session on the bus: an :class:`~imitlang.services.endpoint.Endpoint` carried by Zenoh.
 
@@ -150,7 +160,9 @@ class Service(Endpoint):
         replier is down, restarting, or cut off): that is a miss, tried again
         after a pause that grows from 0.2 s to 2 s, until ``deadline``
         seconds have gone. A query that times out after ``timeout`` s is a
-        miss too.
+        miss too, whether Zenoh ends it with no reply or with its own error
+        reply (``Timeout``, :func:`is_refusal`); each is logged with the try
+        and the time left. Only a role's refusal ends the request early.
 
         Parameters
         ----------
@@ -175,7 +187,12 @@ class Service(Endpoint):
                                           congestion_control=zenoh.CongestionControl.BLOCK):
                 if reply.ok is not None:
                     return decode(model, reply.ok.payload.to_bytes())
-                raise ProtocolError(f"{key} refused: {reply.err.payload.to_bytes().decode(errors='replace')}")
+                text = reply.err.payload.to_bytes()
+                if is_refusal(text):
+                    raise ProtocolError(f"{key} refused: {text.decode(errors='replace')}")
+                # Zenoh's own error reply ("Timeout"): the replier was slow, not unwilling
+                log(self.role, f"{key}: no answer within {min(timeout, left):.3g} s (try {tries}, "
+                               f"{max(give_up - time.monotonic(), 0):.0f} s left of {deadline:g} s): asking again")
             if time.monotonic() + pause > give_up:
                 raise TimeoutError(f"no reply on {key} within {deadline:g} s ({tries} tries)")
             if on_miss is not None:

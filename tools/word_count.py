@@ -10,6 +10,8 @@ is compared with W:
   grouping counts its tasks, ``learning.task_clustering``), over counts 2 to ``n / 3``;
 * ``gap+1``: the same with one more cluster allowed for the other words and silence (a count of W or W + 1
   is right);
+* ``silhouette``: the k of the largest silhouette (``sklearn.metrics.silhouette_score`` on the same distances)
+  among the encoder's spectral partitions for k = 2 .. 16;
 * ``self-tuning``: the count of the default's task clustering run on the same DTW distances
   (``learning.task_clustering.spectral_tasks``: dense local-scaling affinity, K 1 to 7 with its size rule, the
   largest eigengap), W or W + 1 counted right.
@@ -47,6 +49,20 @@ def eigengap_count(affinity: np.ndarray, largest: int) -> int:
     return int(np.argmax(gaps[1:])) + 2
 
 
+def silhouette_count(distances: np.ndarray, largest: int = 16) -> int:
+    """The k of the spectral partition (``numerics.clustering.spectral_clusters``) with the largest silhouette."""
+    from sklearn.metrics import silhouette_score
+
+    from imitlang.numerics.clustering import spectral_clusters
+
+    scores = {}
+    for k in range(2, min(largest, len(distances) - 1) + 1):
+        _, labels = spectral_clusters(distances, k, rng=np.random.default_rng(0))
+        if len(set(labels)) > 1:
+            scores[k] = silhouette_score(distances, labels, metric="precomputed")
+    return max(scores, key=scores.get)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--words", type=seed_list, default=seed_list("2-8"), help="numbers of trigger words")
@@ -59,10 +75,10 @@ def main() -> None:
 
     vocabulary = sorted(new_source().words()) if args.speech_dir else None
     started = time.time()
-    print("| W | gap right | gap counts | gap+1 right | self-tuning right (W or W + 1) | self-tuning counts |\n"
-          "|---|---|---|---|---|---|")
+    print("| W | gap right | gap counts | gap+1 right | self-tuning right (W or W + 1) | self-tuning counts | "
+          "silhouette right | silhouette counts |\n|---|---|---|---|---|---|---|---|")
     for w in args.words:
-        counts, tuned = [], []
+        counts, tuned, silhouettes = [], [], []
         for seed in args.seeds:
             rng, source = np.random.default_rng(seed), new_source()
             words = list(rng.choice(vocabulary, w, replace=False)) if vocabulary else random_words(w, rng)
@@ -71,13 +87,15 @@ def main() -> None:
             affinity = normalised_neighbour_affinity(encoder.cluster_distances_, encoder.n_neighbors)
             counts.append(eigengap_count(affinity, len(sounds) // 3))
             tuned.append(int(spectral_tasks(encoder.cluster_distances_, None).labels.max()) + 1)
+            silhouettes.append(silhouette_count(encoder.cluster_distances_))
 
         def tally(found):
             return ", ".join(f"{c}: {n}" for c, n in sorted(collections.Counter(found).items()))
 
         print(f"| {w} | {sum(c == w for c in counts)}/{len(counts)} | {tally(counts)} | "
               f"{sum(c in (w, w + 1) for c in counts)}/{len(counts)} | "
-              f"{sum(c in (w, w + 1) for c in tuned)}/{len(tuned)} | {tally(tuned)} |", flush=True)
+              f"{sum(c in (w, w + 1) for c in tuned)}/{len(tuned)} | {tally(tuned)} | "
+              f"{sum(c == w for c in silhouettes)}/{len(silhouettes)} | {tally(silhouettes)} |", flush=True)
     print(f"({time.time() - started:.0f} s)")
 
 

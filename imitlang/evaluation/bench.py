@@ -85,7 +85,7 @@ from imitlang.learning.grouping import extend_pair_differences, group, pair_diff
 from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.speech.dtw import dtw_distance
-from imitlang.speech.hearing import AudioHearing
+from imitlang.speech.hearing import AudioHearing, DemonstrationSounds
 from imitlang.speech.prototypes import SpeechEncoder
 from imitlang.speech.sources import WavDirectorySource, make_source
 from imitlang.world.random_scenario import random_scenario
@@ -363,9 +363,10 @@ def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path |
 
 def bench_speech_seed(speech_dir: str | Path | None = None) -> dict:
     """The whole hearing of one paper2010 seed: the environment, the prototypes, every demonstration's and every
-    scene's utterance (recorded words 1, 5, 9 of ``speech_dir`` or FSDD when present, else the synthesizer), as
-    the time of making the seed's demonstrations and scenes with that hearing less the time with the oracle's,
-    after one warm-up."""
+    scene's utterance, and the comparisons of the default's selection (each demonstration's sound with the others,
+    each scene's with every demonstration's: :class:`~imitlang.speech.hearing.DemonstrationSounds`), with recorded
+    words 1, 5, 9 of ``speech_dir`` or FSDD when present, else the synthesizer; as the time of making the seed's
+    demonstrations and scenes with that hearing less the time with the oracle's, after one warm-up."""
     folder = Path(speech_dir) if speech_dir else (FSDD if FSDD.is_dir() else None)
     scenario = _paper2010() if folder is None else _paper2010().with_trigger_words(["1", "5", "9"])
 
@@ -374,7 +375,12 @@ def bench_speech_seed(speech_dir: str | Path | None = None) -> dict:
         hearing = make_hearing(scenario, speech, folder if speech == "audio" else None)
         streams = SeedStreams.from_seed(0)
         make_demonstrations(scenario, hearing, streams)
-        list(make_scenes(scenario, hearing, streams))
+        scenes = list(make_scenes(scenario, hearing, streams))
+        heard = DemonstrationSounds.of(getattr(hearing, "encoder", None), hearing.demonstration_sounds)
+        if heard is not None:
+            heard.among_themselves()
+            for scene in scenes:
+                heard.to(scene.sound)
         return time.perf_counter() - t
 
     seed_s("audio")  # warm-up: the compiled DTW, the files read
