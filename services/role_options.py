@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from imitlang.evaluation.options import add_experiment_options, non_negative_int
+from imitlang.evaluation.options import add_experiment_options, non_negative_int, run_id, seconds
 
 __all__ = ["add_role_options", "add_router_options", "add_learner_options", "add_robot_options",
            "add_demonstrator_options", "add_status_options", "add_run_options", "add_credentials_options",
@@ -27,20 +27,21 @@ def _add_auth_option(parser: argparse.ArgumentParser) -> None:
 def add_role_options(parser: argparse.ArgumentParser) -> None:
     """What every role takes: the router, the run, its recording, its lifetime."""
     parser.add_argument("--connect", default=DEFAULT_ENDPOINT, help="router endpoint (default %(default)s)")
-    parser.add_argument("--run", dest="run_id", required=True, help="run id: keys live under imitlang/<run>/")
+    parser.add_argument("--run", dest="run_id", type=run_id, required=True,
+                        help="run id: keys live under imitlang/<run>/")
     parser.add_argument("--record", default=None, help="write this process's Rerun recording to this .rrd")
     parser.add_argument("--viewer", default=None, metavar="URL",
                         help="also stream the logging live to the Rerun viewer at URL (rerun+http://HOST:PORT/proxy)")
-    parser.add_argument("--lifetime", type=float, default=900.0,
+    parser.add_argument("--lifetime", type=seconds, default=900.0,
                         help="give up and exit after this many seconds (default %(default)s)")
-    parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
+    parser.add_argument("--grace", type=seconds, default=DEFAULT_GRACE,
                         help="seconds a role may be missing before it counts as gone (default %(default)s)")
     _add_auth_option(parser)
 
 
 def add_router_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--listen", default=DEFAULT_ENDPOINT, help="endpoint to listen on (default %(default)s)")
-    parser.add_argument("--lifetime", type=float, default=None, help="exit after this many seconds (default: never)")
+    parser.add_argument("--lifetime", type=seconds, default=None, help="exit after this many seconds (default: never)")
     parser.add_argument("--auth", default=None, metavar="DIR",
                         help="authentication and access control from DIR/router.json5 ('imitlang credentials')")
 
@@ -65,9 +66,9 @@ def add_learner_options(parser: argparse.ArgumentParser) -> None:
 
 def add_robot_options(parser: argparse.ArgumentParser) -> None:
     add_role_options(parser)
-    parser.add_argument("--resend", type=float, default=1.0,
+    parser.add_argument("--resend", type=seconds, default=1.0,
                         help="publish the state again after this many s without a command (default %(default)s)")
-    parser.add_argument("--give-up", type=float, default=120.0,
+    parser.add_argument("--give-up", type=seconds, default=120.0,
                         help="end an episode with no command for this long (default %(default)s)")
 
 
@@ -80,9 +81,9 @@ def add_demonstrator_options(parser: argparse.ArgumentParser) -> None:
     add_experiment_options(parser)
     _add_seed_option(parser)
     parser.add_argument("--json", default=None, help="write the results here (default: none)")
-    parser.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the learner and robot")
-    parser.add_argument("--learn-timeout", type=float, default=300.0)
-    parser.add_argument("--episode-timeout", type=float, default=120.0)
+    parser.add_argument("--wait", type=seconds, default=60.0, help="seconds to wait for the learner and robot")
+    parser.add_argument("--learn-timeout", type=seconds, default=300.0)
+    parser.add_argument("--episode-timeout", type=seconds, default=120.0)
     parser.add_argument("--incremental", action="store_true",
                         help="the learner groups the demonstrations as they arrive, in the seed's arrival order")
     parser.add_argument("--attempts", type=int, default=5,
@@ -91,9 +92,9 @@ def add_demonstrator_options(parser: argparse.ArgumentParser) -> None:
 
 def add_status_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", default=DEFAULT_ENDPOINT)
-    parser.add_argument("--run", dest="run_id", required=True)
+    parser.add_argument("--run", dest="run_id", type=run_id, required=True)
     parser.add_argument("--role", default="learner", help="role to ask (default learner; '*' for all)")
-    parser.add_argument("--timeout", type=float, default=5.0)
+    parser.add_argument("--timeout", type=seconds, default=5.0)
     parser.add_argument("--json", action="store_true")
     _add_auth_option(parser)
 
@@ -102,11 +103,11 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     add_experiment_options(parser)
     _add_seed_option(parser)
     parser.add_argument("--out", default="recordings", help="folder of <run-id>.rrd and <run-id>.json")
-    parser.add_argument("--run-id", default=None, help="default: seed<N>-<date>-<time>")
-    parser.add_argument("--timeout", type=float, default=600.0, help="stop everything after this many seconds")
+    parser.add_argument("--run-id", type=run_id, default=None, help="default: seed<N>-<date>-<time>")
+    parser.add_argument("--timeout", type=seconds, default=600.0, help="stop everything after this many seconds")
     parser.add_argument("--keep-parts", action="store_true", help="keep each process's own .rrd")
     parser.add_argument("--quiet", action="store_true", help="no progress lines from the roles")
-    parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
+    parser.add_argument("--grace", type=seconds, default=DEFAULT_GRACE,
                         help="seconds a role may be missing before the run counts it as gone (default %(default)s)")
     parser.add_argument("--incremental", action="store_true",
                         help="the learner groups the demonstrations as they arrive, one at a time "
@@ -138,10 +139,10 @@ def add_teach_options(parser: argparse.ArgumentParser) -> None:
     _add_teaching_options(parser)
     parser.add_argument("--out", default="recordings",
                         help="folder of <run-id>.rrd and <run-id>.session.zip (default %(default)s)")
-    parser.add_argument("--run-id", default=None, help="default: teach-<date>-<time>")
-    parser.add_argument("--timeout", type=float, default=12 * 3600.0,
+    parser.add_argument("--run-id", type=run_id, default=None, help="default: teach-<date>-<time>")
+    parser.add_argument("--timeout", type=seconds, default=12 * 3600.0,
                         help="stop after this many seconds (default 12 h)")
-    parser.add_argument("--grace", type=float, default=DEFAULT_GRACE,
+    parser.add_argument("--grace", type=seconds, default=DEFAULT_GRACE,
                         help="seconds a role may be missing before it counts as gone (default %(default)s)")
     parser.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
                         help="stream every process live to a Rerun viewer: a new one, or the one at URL")

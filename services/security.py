@@ -36,7 +36,7 @@ import os
 import secrets
 from pathlib import Path
 
-__all__ = ["ROLES", "RULES", "write_credentials", "router_auth", "client_auth", "read_role", "serve"]
+__all__ = ["ROLES", "RULES", "write_credentials", "write_private", "router_auth", "client_auth", "read_role", "serve"]
 
 ROLES = ("demonstrator", "teacher", "learner", "robot", "status")
 _PREFIX = "imitlang/*/"
@@ -142,7 +142,7 @@ def write_credentials(out: str | Path, tls: dict | None = None, listen: str = "t
 
     passwords = {role: secrets.token_urlsafe(24) for role in ROLES}
     users = out / "users.txt"
-    _write_private(users, "".join(f"{role}:{pw}\n" for role, pw in passwords.items()))
+    write_private(users, "".join(f"{role}:{pw}\n" for role, pw in passwords.items()))
     router = {
         "mode": "router",
         "listen": {"endpoints": [listen if tls is None else listen.replace("tcp/", "tls/", 1)]},
@@ -155,20 +155,30 @@ def write_credentials(out: str | Path, tls: dict | None = None, listen: str = "t
                                                "listen_certificate": seen(tls["cert"]),
                                                "listen_private_key": seen(tls["key"])}}
     paths = {"router": out / "router.json5", "users": users}
-    _write_private(paths["router"], json.dumps(router, indent=2) + "\n")
+    write_private(paths["router"], json.dumps(router, indent=2) + "\n")
     for role, pw in passwords.items():
         entry = {"user": role, "password": pw}
         if tls is not None:
             entry["tls_ca"] = seen(tls["ca"])
         paths[role] = out / f"{role}.json"
-        _write_private(paths[role], json.dumps(entry, indent=2) + "\n")
+        write_private(paths[role], json.dumps(entry, indent=2) + "\n")
     return paths
 
 
-def _write_private(path: Path, text: str) -> None:
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
+def write_private(path: str | Path, text: str) -> None:
+    """Write a secret to ``path``, readable and writable by its owner only (mode 0600), whether or not the file
+    was there: a new file of that mode in the same folder, then renamed over the path (an existing file, of any
+    mode, is replaced whole, never left half written or with its old mode)."""
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
 
 
 def read_role(auth_dir: str | Path, role: str) -> dict:

@@ -31,7 +31,6 @@ import base64
 import binascii
 import hmac
 import json
-import os
 import secrets
 import signal
 import threading
@@ -82,6 +81,7 @@ from imitlang.world.control import CHECK_EVERY
 from imitlang.world.scenario import load_scenario
 
 from .bus import Service, log
+from .security import write_private
 
 ROLE = "teacher"
 TOKEN_HEADER = "X-Imitlang-Token"
@@ -481,9 +481,7 @@ async def _serve_page(args, teacher: Teacher) -> None:
     url = f"http://127.0.0.1:{site_port['port']}/?token={token}"
     print(f"[teacher] the teaching page: {url}", flush=True)
     if args.url_file:  # for a program that starts the page (mode 600: the token is a secret)
-        fd = os.open(args.url_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-        with os.fdopen(fd, "w") as f:
-            f.write(url + "\n")
+        write_private(args.url_file, url + "\n")
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, finish.set)

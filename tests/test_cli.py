@@ -88,6 +88,19 @@ REFUSED = [
     (["teacher", "--run", "r", "--variant", "best"], "--variant"),
     (["status", "--run", "r", "--timeout", "x"], "--timeout"),
     (["credentials", "--out", "auth", "--tls-ca", "ca.pem"], "--tls-ca"),
+    # a run id is one name: nothing outside --out is touched (issue 24)
+    (["run", "--run-id", "../victim"], "--run-id"),
+    (["run", "--run-id", "/abs"], "--run-id"),
+    (["run", "--run-id", "a/b"], "--run-id"),
+    (["run", "--run-id", ""], "--run-id"),
+    (["run", "--run-id", ".."], "--run-id"),
+    (["teach", "--run-id", "../x"], "--run-id"),
+    (["learner", "--run", "."], "--run"),
+    (["run", "--grace", "nan"], "--grace"),
+    (["run", "--timeout", "inf"], "--timeout"),
+    (["run", "--timeout", "nan"], "--timeout"),
+    (["teach", "--grace", "-1"], "--grace"),
+    (["status", "--run", "r", "--timeout", "inf"], "--timeout"),
 ]
 
 #: Where each command really runs: a test here, or the one elsewhere that runs it (not repeated here).
@@ -223,3 +236,16 @@ def test_the_only_top_level_name_installed_is_imitlang(tmp_path):
     code = "import importlib.util as u; assert u.find_spec('services') is None; import imitlang.services.bus"
     done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+def test_a_run_id_that_escapes_deletes_nothing_beside_the_output_folder(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for name in ("victim.data", "victim.parts"):  # what out/../victim.* names
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "kept.txt").write_text("mine")
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", "--out", "out", "--run-id", "../victim"])
+    assert exit_.value.code == 2
+    assert "--run-id" in capsys.readouterr().err
+    assert all((tmp_path / name / "kept.txt").read_text() == "mine" for name in ("victim.data", "victim.parts"))
+    assert not (tmp_path / "out").exists()

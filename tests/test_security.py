@@ -24,6 +24,27 @@ SEED = 0
 
 
 # -- the files ---------------------------------------------------------------
+def test_existing_secret_files_of_mode_0644_are_rewritten_private(tmp_path):
+    from imitlang.services.security import write_credentials, write_private
+
+    out = tmp_path / "auth"
+    out.mkdir()
+    for name in ("users.txt", "learner.json", "router.json5"):
+        (out / name).write_text("STALE, readable by all\n")
+        (out / name).chmod(0o644)
+    paths = write_credentials(out)
+    for name in ("users.txt", "learner.json", "router.json5"):
+        assert stat.S_IMODE((out / name).stat().st_mode) == 0o600, name
+        assert "STALE" not in (out / name).read_text()
+    url = tmp_path / "url"
+    url.write_text("old\n")
+    url.chmod(0o644)
+    write_private(url, "http://127.0.0.1:1/?token=t\n")  # what teacher --url-file writes
+    assert stat.S_IMODE(url.stat().st_mode) == 0o600 and url.read_text() == "http://127.0.0.1:1/?token=t\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["auth", "url"]  # no temporary file left
+    assert paths["users"] == out / "users.txt"
+
+
 def test_credentials_are_private_and_the_access_control_denies_by_default(tmp_path):
     from imitlang.services.security import ROLES, write_credentials
 

@@ -73,6 +73,25 @@ def non_negative_float(text: str) -> float:
     return _bounded(float, 0.0, False, text)
 
 
+def seconds(text: str) -> float:
+    """An argparse type: a finite duration > 0 in seconds (a timeout, a grace period)."""
+    value = _bounded(float, 0.0, True, text)
+    if value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text!r}")
+    return value
+
+
+def run_id(text: str) -> str:
+    """An argparse type: a run id, one path component (``DIR/<run-id>.json``) and one key segment
+    (``imitlang/<run-id>/...``): letters, digits, ``_``, ``-`` and ``.``, not ``.`` or ``..``."""
+    from imitlang.io.protocol import check_run_id
+
+    try:
+        return check_run_id(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def split_list(text: str | None) -> list[str] | None:
     """``"a, b,c"`` to ``["a", "b", "c"]`` (None stays None)."""
     return None if not text else [w.strip() for w in text.split(",") if w.strip()]

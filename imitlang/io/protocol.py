@@ -368,9 +368,7 @@ class Keys:
     """
 
     def __init__(self, run_id: str) -> None:
-        if not _RUN_ID.match(run_id or ""):
-            raise ValueError(f"run id {run_id!r} must be letters, digits, '_', '-' or '.'")
-        self.run_id = run_id
+        self.run_id = check_run_id(run_id)
         self.prefix = f"imitlang/{run_id}"
 
     def _k(self, *parts) -> str:
@@ -405,6 +403,14 @@ class Keys:
 
 
 M = TypeVar("M", bound=Message)
+
+
+def check_run_id(run_id: str) -> str:
+    """The run id itself, if it is one path component and one key segment: letters, digits, ``_``, ``-`` and
+    ``.``, not ``.`` or ``..``; else ValueError."""
+    if not isinstance(run_id, str) or not _RUN_ID.match(run_id) or run_id in (".", ".."):
+        raise ValueError(f"run id {run_id!r} must be letters, digits, '_', '-' or '.' (one name, not '.' or '..')")
+    return run_id
 
 
 def encode(message: Message) -> bytes:
