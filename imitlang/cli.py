@@ -29,6 +29,8 @@ from imitlang.evaluation.options import (
     add_experiment_options,
     non_negative_float,
     non_negative_int,
+    output_file,
+    output_folder,
     parse_floats,
     parse_seeds,
     positive_int,
@@ -136,6 +138,7 @@ def cmd_speech_eval(args: argparse.Namespace) -> int:
           f"{result['demonstrations']:.3f} ({len(args.seeds)} seeds, {args.utterances} utterances of each word, "
           f"{time.time() - started:.0f} s)")
     if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0
@@ -264,6 +267,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         out[name] = summary(run)
         print(format_summary(name, out[name]))
     if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out if len(runs) > 1 else out[runs[0][0]], indent=2) + "\n")
     return 0
 
@@ -295,7 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_experiment_options(ev)
     ev.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-19"), help="e.g. 0-19")
     ev.add_argument("--jobs", type=int, default=0, help="worker processes (default: one per core)")
-    ev.add_argument("--json", default=None, help="write the results here")
+    ev.add_argument("--json", type=output_file, default=None, help="write the results here")
     ev.add_argument("--method", default="grouping", choices=GROUPING_METHODS,
                     help="the paper's grouping, or a baseline given the true number of tasks")
     ev.add_argument("--incremental", action="store_true",
@@ -314,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--method", type=split_list, default=["grouping"],
                     help=f"methods, of {', '.join(GROUPING_METHODS)}")
     sw.add_argument("--scenes-per-task", type=positive_int, default=4, help="reproduction scenes of each task")
-    sw.add_argument("--out", required=True, help="folder of runs.csv, summary.json and the plots")
+    sw.add_argument("--out", type=output_folder, required=True, help="folder of runs.csv, summary.json and the plots")
     sw.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, help="local worker processes")
     sw.add_argument("--scheduler", default=None, help="a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
     sw.set_defaults(func=cmd_sweep)
@@ -322,22 +326,24 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="time the grouping, ILO-GMR, the local fits, DTW and speech against the peers")
     bench.add_argument("--repeat", type=positive_int, default=20, help="repetitions of each timing (default 20)")
     bench.add_argument("--quick", action="store_true", help="grouping up to 400 demonstrations, no imitlang run")
-    bench.add_argument("--json", default=None, help="write the numbers here")
-    bench.add_argument("--plot", default=None, help="write the log-log plot of grouping time here (PNG)")
+    bench.add_argument("--json", type=output_file, default=None, help="write the numbers here")
+    bench.add_argument("--plot", type=output_file, default=None,
+                       help="write the log-log plot of grouping time here (PNG)")
     bench.set_defaults(func=cmd_bench)
 
     se = sub.add_parser("speech-eval", help="how well the learner's hearing identifies the trigger words")
     add_experiment_options(se)
     se.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-9"))
     se.add_argument("--utterances", type=positive_int, default=20, help="new utterances of each word per seed")
-    se.add_argument("--json", default=None)
+    se.add_argument("--json", type=output_file, default=None)
     se.set_defaults(func=cmd_speech_eval)
 
     gr = sub.add_parser("group", help="group demonstrations from a file (.npz, .csv or .jsonl)")
     gr.add_argument("file")
     gr.add_argument("--variant", default="default", choices=["default", "paper"])
     gr.add_argument("--seed", type=non_negative_int, default=0, help="draws the initial memberships")
-    gr.add_argument("--json", default=None, help="write the tasks found, labels, framings, triggers, certainties, ARI")
+    gr.add_argument("--json", type=output_file, default=None,
+                    help="write the tasks found, labels, framings, triggers, certainties, ARI")
     gr.add_argument("--record", default=None, help="write the grouping's Rerun recording here (.rrd)")
     gr.add_argument("--incremental", action="store_true",
                     help="as if they arrived one at a time in the file's order: regroup after each")
@@ -345,12 +351,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     ins = sub.add_parser("inspect", help="what a recording holds: the grouping, the tasks, the episodes")
     ins.add_argument("recordings", nargs="+", metavar="RUN.rrd")
-    ins.add_argument("--json", default=None, help="write the summary here")
+    ins.add_argument("--json", type=output_file, default=None, help="write the summary here")
     ins.set_defaults(func=cmd_inspect)
 
     rep = sub.add_parser("report", help="figures and report.md from one recording, or several side by side")
     rep.add_argument("recordings", nargs="+", metavar="RUN.rrd")
-    rep.add_argument("--out", default="report", help="folder of the figures and report.md (default %(default)s)")
+    rep.add_argument("--out", type=output_folder, default="report",
+                     help="folder of the figures and report.md (default %(default)s)")
     rep.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("scenario", help="built-in scenarios")

@@ -8,7 +8,16 @@ from __future__ import annotations
 
 import argparse
 
-from imitlang.evaluation.options import add_experiment_options, non_negative_int, run_id, seconds
+from imitlang.evaluation.options import (
+    add_experiment_options,
+    endpoint,
+    file_in_existing_folder,
+    non_negative_int,
+    output_file,
+    output_folder,
+    run_id,
+    seconds,
+)
 
 __all__ = ["add_role_options", "add_router_options", "add_learner_options", "add_robot_options",
            "add_demonstrator_options", "add_status_options", "add_run_options", "add_credentials_options",
@@ -26,7 +35,8 @@ def _add_auth_option(parser: argparse.ArgumentParser) -> None:
 
 def add_role_options(parser: argparse.ArgumentParser) -> None:
     """What every role takes: the router, the run, its recording, its lifetime."""
-    parser.add_argument("--connect", default=DEFAULT_ENDPOINT, help="router endpoint (default %(default)s)")
+    parser.add_argument("--connect", type=endpoint, default=DEFAULT_ENDPOINT,
+                        help="router endpoint (default %(default)s)")
     parser.add_argument("--run", dest="run_id", type=run_id, required=True,
                         help="run id: keys live under imitlang/<run>/")
     parser.add_argument("--record", default=None, help="write this process's Rerun recording to this .rrd")
@@ -40,15 +50,17 @@ def add_role_options(parser: argparse.ArgumentParser) -> None:
 
 
 def add_router_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--listen", default=DEFAULT_ENDPOINT, help="endpoint to listen on (default %(default)s)")
+    parser.add_argument("--listen", type=endpoint, default=DEFAULT_ENDPOINT,
+                        help="endpoint to listen on (default %(default)s)")
     parser.add_argument("--lifetime", type=seconds, default=None, help="exit after this many seconds (default: never)")
     parser.add_argument("--auth", default=None, metavar="DIR",
                         help="authentication and access control from DIR/router.json5 ('imitlang credentials')")
 
 
 def add_credentials_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", required=True, metavar="DIR", help="folder of router.json5 and <role>.json")
-    parser.add_argument("--listen", default="tcp/0.0.0.0:7447",
+    parser.add_argument("--out", type=output_folder, required=True, metavar="DIR",
+                        help="folder of router.json5 and <role>.json")
+    parser.add_argument("--listen", type=endpoint, default="tcp/0.0.0.0:7447",
                         help="the router's endpoint written into router.json5 (default %(default)s)")
     parser.add_argument("--tls-ca", default=None, help="certificate authority (PEM) the roles trust: enables TLS")
     parser.add_argument("--tls-cert", default=None, help="the router's certificate (PEM), signed by --tls-ca")
@@ -80,7 +92,7 @@ def add_demonstrator_options(parser: argparse.ArgumentParser) -> None:
     add_role_options(parser)
     add_experiment_options(parser)
     _add_seed_option(parser)
-    parser.add_argument("--json", default=None, help="write the results here (default: none)")
+    parser.add_argument("--json", type=output_file, default=None, help="write the results here (default: none)")
     parser.add_argument("--wait", type=seconds, default=60.0, help="seconds to wait for the learner and robot")
     parser.add_argument("--learn-timeout", type=seconds, default=300.0)
     parser.add_argument("--episode-timeout", type=seconds, default=120.0)
@@ -91,7 +103,7 @@ def add_demonstrator_options(parser: argparse.ArgumentParser) -> None:
 
 
 def add_status_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--connect", default=DEFAULT_ENDPOINT)
+    parser.add_argument("--connect", type=endpoint, default=DEFAULT_ENDPOINT)
     parser.add_argument("--run", dest="run_id", type=run_id, required=True)
     parser.add_argument("--role", default="learner", help="role to ask (default learner; '*' for all)")
     parser.add_argument("--timeout", type=seconds, default=5.0)
@@ -102,7 +114,8 @@ def add_status_options(parser: argparse.ArgumentParser) -> None:
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     add_experiment_options(parser)
     _add_seed_option(parser)
-    parser.add_argument("--out", default="recordings", help="folder of <run-id>.rrd and <run-id>.json")
+    parser.add_argument("--out", type=output_folder, default="recordings",
+                        help="folder of <run-id>.rrd and <run-id>.json")
     parser.add_argument("--run-id", type=run_id, default=None, help="default: seed<N>-<date>-<time>")
     parser.add_argument("--timeout", type=seconds, default=600.0, help="stop everything after this many seconds")
     parser.add_argument("--keep-parts", action="store_true", help="keep each process's own .rrd")
@@ -123,7 +136,7 @@ def _add_teaching_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--variant", default="default", choices=["default", "paper"], help="the learner variant")
     parser.add_argument("--port", type=int, default=8080,
                         help="the page's port on 127.0.0.1 (default %(default)s; 0: any free port)")
-    parser.add_argument("--url-file", default=None, metavar="FILE",
+    parser.add_argument("--url-file", type=file_in_existing_folder, default=None, metavar="FILE",
                         help="also write the page's URL (with its secret token) to FILE, readable by its owner only")
     _add_seed_option(parser)
 
@@ -137,7 +150,7 @@ def add_teacher_options(parser: argparse.ArgumentParser) -> None:
 
 def add_teach_options(parser: argparse.ArgumentParser) -> None:
     _add_teaching_options(parser)
-    parser.add_argument("--out", default="recordings",
+    parser.add_argument("--out", type=output_folder, default="recordings",
                         help="folder of <run-id>.rrd and <run-id>.session.zip (default %(default)s)")
     parser.add_argument("--run-id", type=run_id, default=None, help="default: teach-<date>-<time>")
     parser.add_argument("--timeout", type=seconds, default=12 * 3600.0,

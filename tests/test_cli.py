@@ -101,6 +101,15 @@ REFUSED = [
     (["run", "--timeout", "nan"], "--timeout"),
     (["teach", "--grace", "-1"], "--grace"),
     (["status", "--run", "r", "--timeout", "inf"], "--timeout"),
+    (["router", "--listen", "garbage"], "--listen"),
+    (["router", "--listen", "tcp/127.0.0.1:99999"], "--listen"),
+    (["status", "--run", "r", "--connect", "tcp/nowhere"], "--connect"),
+    (["run", "--out", "/etc/passwd"], "--out"),
+    (["run", "--out", "/etc/passwd/inside"], "--out"),
+    (["bench", "--json", "/etc/passwd/numbers.json"], "--json"),
+    (["credentials", "--out", "/etc/passwd/auth"], "--out"),
+    (["teach", "--url-file", "nowhere/url"], "--url-file"),
+    (["evaluate", "--json", "."], "--json"),
 ]
 
 #: Where each command really runs: a test here, or the one elsewhere that runs it (not repeated here).

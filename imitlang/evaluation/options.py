@@ -9,8 +9,11 @@ imported here that a command's parser does not need.
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 
-__all__ = ["parse_seeds", "parse_floats", "non_negative_int", "positive_int", "non_negative_float",
+__all__ = ["parse_seeds", "parse_floats", "non_negative_int", "positive_int", "non_negative_float", "seconds",
+           "run_id", "output_folder", "output_file", "file_in_existing_folder", "endpoint",
            "add_experiment_options", "split_list", "GROUPING_METHODS"]
 
 #: How ``evaluate --method`` groups: the paper's grouping, or a baseline of :mod:`imitlang.evaluation.baselines`.
@@ -90,6 +93,62 @@ def run_id(text: str) -> str:
         return check_run_id(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _nearest_existing(path: Path) -> Path:
+    for folder in [path, *path.parents]:
+        if folder.exists():
+            return folder
+    return Path(".")
+
+
+def output_folder(text: str) -> str:
+    """An argparse type: a folder to write in, there already or to be made (the nearest existing part of the
+    path a writable folder, not a file)."""
+    path = Path(text).expanduser()
+    if not text or (path.exists() and not path.is_dir()):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a folder")
+    there = _nearest_existing(path)
+    if not there.is_dir() or not os.access(there, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{text!r}: cannot make a folder in {str(there)!r}")
+    return text
+
+
+def output_file(text: str) -> str:
+    """An argparse type: a file to write, whose folder is there or can be made (not a folder itself, nor under
+    a file)."""
+    path = Path(text).expanduser()
+    if not text or path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+    there = _nearest_existing(path.parent)
+    if not there.is_dir() or not os.access(there, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{text!r}: cannot write in {str(there)!r}")
+    return text
+
+
+def file_in_existing_folder(text: str) -> str:
+    """An argparse type: a file to write in a folder that is there already (a secret file: no folder is made)."""
+    path = Path(text).expanduser()
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r}: no folder {str(path.parent)!r}")
+    return output_file(text)
+
+
+#: The transports an endpoint may name (Zenoh's ``PROTO/ADDRESS``).
+ENDPOINT_PROTOCOLS = ("tcp", "tls", "udp", "quic", "ws", "unixsock-stream")
+
+
+def endpoint(text: str) -> str:
+    """An argparse type: a Zenoh endpoint, ``tcp/HOST:PORT`` (or ``tls/``, ...), the port 0-65535."""
+    proto, _, address = text.partition("/")
+    if proto not in ENDPOINT_PROTOCOLS or not address:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an endpoint like tcp/127.0.0.1:7447 "
+                                         f"(transports: {', '.join(ENDPOINT_PROTOCOLS)})")
+    if proto != "unixsock-stream":
+        host, _, port = address.rpartition(":")
+        if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise argparse.ArgumentTypeError(f"{text!r}: the address must be HOST:PORT with a port 0-65535")
+    return text
 
 
 def split_list(text: str | None) -> list[str] | None:
