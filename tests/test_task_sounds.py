@@ -1,16 +1,21 @@
 """The task-sound channel: each sound's similarity to every found task's own demonstration sounds."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from imitlang.cli import main
 from imitlang.evaluation.dataset import make_demonstrations, make_scenes
+from imitlang.evaluation.experiment import run_seed
 from imitlang.evaluation.oracle import OracleHearing
-from imitlang.evaluation.records import ResultsFile, read_json
+from imitlang.evaluation.setup import make_hearing
 from imitlang.learning.multitask_learner import Learner, LearnerConfig, learner_config
 from imitlang.learning.task_sounds import TASK_SOUND_FLOOR, task_sound_vectors
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.world.scenario import load_scenario
+
+#: The default with the candidate on.
+WITH_TASK_SOUNDS = dataclasses.replace(learner_config("default"), task_sounds=True)
 
 
 def test_a_sound_is_most_like_the_task_whose_nearest_member_is_nearest():
@@ -45,10 +50,11 @@ def test_bad_dissimilarities_are_refused(bad, match):
         task_sound_vectors(bad, np.array([0, 0, 1]), 2)
 
 
-def test_task_sounds_need_shared_regions_and_the_paper_has_none():
+def test_task_sounds_need_shared_regions_and_are_a_candidate_of_neither_variant():
     with pytest.raises(ValueError, match="task_sounds needs regions='shared'"):
         LearnerConfig(name="x", grouping=learner_config("paper").grouping, task_sounds=True)
-    assert learner_config("default").task_sounds and not learner_config("paper").task_sounds
+    assert not learner_config("default").task_sounds and not learner_config("paper").task_sounds
+    assert WITH_TASK_SOUNDS.task_sounds
 
 
 def _taught(dissimilar_words: bool):
@@ -59,7 +65,7 @@ def _taught(dissimilar_words: bool):
     streams = SeedStreams.from_seed(0)
     demos, plan = make_demonstrations(scenario, hearing, streams)
     scenes = make_scenes(scenario, hearing, streams)
-    learner = Learner(learner_config("default"), SeedStreams.from_seed(0).learner, 0)
+    learner = Learner(WITH_TASK_SOUNDS, SeedStreams.from_seed(0).learner, 0)
     for d in demos:
         learner.add_demonstration(d)
     words = [p.trigger_word for p in plan]
@@ -90,13 +96,17 @@ def test_a_scene_said_with_a_tasks_word_selects_that_task():
 
 
 @pytest.mark.slow
-def test_two_speakers_words_are_told_apart_by_the_tasks_own_sounds(tmp_path, fsdd):
+def test_two_speakers_words_are_told_apart_by_the_tasks_own_sounds(fsdd):
     # Two FSDD speakers alone (environment, demonstrations and scenes theirs), the words 2, 6, 8: the
-    # environment's prototypes mix voices and words (selection 80 % on seeds 5-9 without the task
-    # sounds, docs/speech.md); the tasks' own sounds tell the words apart.
-    out = tmp_path / "results.json"
-    assert main(["evaluate", "--scenario", "paper2010", "--seeds", "0-3", "--speech-dir", str(fsdd),
-                 "--speakers", "jackson,nicolas", "--trigger-words", "2,6,8", "--json", str(out)]) == 0
-    results = read_json(ResultsFile, out)
-    assert all(s.ari == 1.0 for s in results.seeds)
-    assert results.summary.selection_rate >= 0.9
+    # environment's prototypes mix voices and words; the tasks' own sounds tell the words apart
+    # (seeds 0-3 measured: 73/80 scenes with them, 69/80 without; docs/speech.md).
+    scenario = load_scenario("paper2010").with_trigger_words(["2", "6", "8"])
+
+    def selected(config):
+        hearing = lambda: make_hearing(scenario, "audio", fsdd, speakers=["jackson", "nicolas"])  # noqa: E731
+        records = [run_seed(scenario, seed, config, hearing()) for seed in range(4)]
+        assert all(r.ari == 1.0 for r in records)
+        return sum(r.selection_correct for r in records) / sum(r.selection_total for r in records)
+
+    with_sounds, without = selected(WITH_TASK_SOUNDS), selected(learner_config("default"))
+    assert with_sounds >= 0.9 and with_sounds > without

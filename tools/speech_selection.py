@@ -17,9 +17,13 @@ Candidates (every one groups and takes its speech verdicts from the environment'
 * ``concat-verdicts``: both vectors as one speech channel, the verdicts taken again on it;
 * ``concat-one-channel``: both vectors as one speech channel, the verdicts kept.
 
+``--trigger-words`` runs one cell of every speaker of ``--speech-dir`` instead of the grid; ``--soften M`` divides
+the task-sound dissimilarities by M (a softer second channel); ``--prototypes K`` sets the environment's k.
+
 Run::
 
     python tools/speech_selection.py --speech-dir ../shared/data/fsdd/recordings --seeds 5-9
+    python tools/speech_selection.py --speech-dir ../shared/data/fsdd/recordings --trigger-words 1,5,9 --seeds 0-59
     python tools/speech_selection.py --random-sets 3,5,8 --seeds 0-9     # synthesizer speech, random task sets
 """
 
@@ -153,7 +157,11 @@ def run(candidate, scenario, config, hearing, seed):
 
 
 def _cell(job):
-    candidate, cell, seeds, speech_dir = job
+    candidate, cell, seeds, speech_dir, soften, prototypes = job
+    if soften != 1.0:
+        among, to = DemonstrationSounds.among_themselves, DemonstrationSounds.to
+        DemonstrationSounds.among_themselves = lambda self: among(self) / soften
+        DemonstrationSounds.to = lambda self, sound: to(self, sound) / soften
     from imitlang.evaluation.setup import experiment_setup, make_hearing
     from imitlang.evaluation.sweep import Run
 
@@ -161,12 +169,15 @@ def _cell(job):
     for seed in seeds:
         if speech_dir:
             pair, words = cell
-            args = build_parser().parse_args(["evaluate", "--speech-dir", speech_dir, "--speakers", ",".join(pair),
+            speakers = ["--speakers", ",".join(pair)] if pair else []
+            args = build_parser().parse_args(["evaluate", "--speech-dir", speech_dir, *speakers,
                                               "--trigger-words", words, "--seeds", str(seed)])
             scenario, config, hearing = experiment_setup(args, seed)
         else:
             scenario = Run(cell, 4, 1.0, "default", "audio", seed).scenario()
             config, hearing = learner_config("default"), make_hearing(scenario, "audio")
+        if prototypes:
+            hearing.k = prototypes
         runs.append(run(candidate, scenario, config, hearing, seed))
     return candidate, cell, runs
 
@@ -178,6 +189,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("5-9"))
     parser.add_argument("--candidates", default=",".join(CANDIDATES))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--trigger-words", default=None, help="with --speech-dir: one cell, every speaker, these words")
+    parser.add_argument("--soften", type=float, default=1.0, help="task-sound dissimilarities divided by this")
+    parser.add_argument("--prototypes", type=int, default=None, help="the environment's k instead of the scenario's")
     args = parser.parse_args()
     candidates = args.candidates.split(",")
     unknown = [c for c in candidates if c not in CANDIDATES]
@@ -189,12 +203,18 @@ def main() -> None:
         from imitlang.speech.sources import WavDirectorySource
 
         speakers = WavDirectorySource(args.speech_dir, check=False).speakers()
-        cells = list(itertools.product(itertools.combinations(speakers, 2), TRIPLES))
-        # one job per cell and seed group: a grid of 30 cells keeps both workers busy
-        jobs = [(c, cell, args.seeds, args.speech_dir) for c in candidates for cell in cells]
+        if args.trigger_words:
+            jobs = [(c, ((), args.trigger_words), [s], args.speech_dir, args.soften, args.prototypes)
+                    for c in candidates for s in args.seeds]
+        else:
+            cells = list(itertools.product(itertools.combinations(speakers, 2), TRIPLES))
+            # one job per cell and seed group: a grid of 30 cells keeps both workers busy
+            jobs = [(c, cell, args.seeds, args.speech_dir, args.soften, args.prototypes)
+                    for c in candidates for cell in cells]
     else:
         cells = [int(t) for t in args.random_sets.split(",")]
-        jobs = [(c, cell, [s], None) for c in candidates for cell in cells for s in args.seeds]
+        jobs = [(c, cell, [s], None, args.soften, args.prototypes)
+                for c in candidates for cell in cells for s in args.seeds]
     totals: dict = {}
     with ProcessPoolExecutor(args.workers) as pool:
         for candidate, cell, runs in pool.map(_cell, jobs):
@@ -206,7 +226,8 @@ def main() -> None:
         every = np.concatenate(list(rows.values()))
         pooled, perfect = every.sum(axis=0), every[every[:, 4] == 1].sum(axis=0)
         worst_cell, worst = min(((c, r.sum(axis=0)) for c, r in rows.items()), key=lambda kv: kv[1][0] / kv[1][1])
-        name = "+".join(worst_cell[0]) + " " + worst_cell[1] if args.speech_dir else f"{worst_cell} tasks"
+        name = ("+".join(worst_cell[0]) or "every speaker") + " " + worst_cell[1] if args.speech_dir \
+            else f"{worst_cell} tasks"
         print(f"| {candidate} | {pooled[0] / pooled[1]:.1%} | {perfect[0] / max(perfect[1], 1):.1%} | "
               f"{worst[0] / worst[1]:.1%} ({name}) | {pooled[2] / pooled[3]:.1%} | {int(pooled[4])}/{len(every)} |")
 

@@ -363,8 +363,9 @@ def bench_speech(rng: np.random.Generator, repeat: int, speech_dir: str | Path |
 
 def bench_speech_seed(speech_dir: str | Path | None = None) -> dict:
     """The whole hearing of one paper2010 seed: the environment, the prototypes, every demonstration's and every
-    scene's utterance, and the comparisons of the default's selection (each demonstration's sound with the others,
-    each scene's with every demonstration's: :class:`~imitlang.speech.hearing.DemonstrationSounds`), with recorded
+    scene's utterance, and, when the default selects with the tasks' own sounds (``LearnerConfig.task_sounds``),
+    the comparisons that needs (each demonstration's sound with the others, each scene's with every
+    demonstration's: :class:`~imitlang.speech.hearing.DemonstrationSounds`), with recorded
     words 1, 5, 9 of ``speech_dir`` or FSDD when present, else the synthesizer; as the time of making the seed's
     demonstrations and scenes with that hearing less the time with the oracle's, after one warm-up."""
     folder = Path(speech_dir) if speech_dir else (FSDD if FSDD.is_dir() else None)
@@ -377,7 +378,7 @@ def bench_speech_seed(speech_dir: str | Path | None = None) -> dict:
         make_demonstrations(scenario, hearing, streams)
         scenes = list(make_scenes(scenario, hearing, streams))
         heard = DemonstrationSounds.of(getattr(hearing, "encoder", None), hearing.demonstration_sounds)
-        if heard is not None:
+        if heard is not None and learner_config("default").task_sounds:
             heard.among_themselves()
             for scene in scenes:
                 heard.to(scene.sound)

@@ -101,6 +101,8 @@ class LearnerConfig:
         (:mod:`imitlang.learning.task_sounds`), when the hearing gives the
         sounds' dissimilarities (:meth:`Learner.learn`); needs shared regions.
         The verdicts on speech stay those of the environment's speech vector.
+        A candidate, off in both variants (``docs/algorithm.md``, "The tasks'
+        own sounds").
     """
 
     name: str
@@ -153,7 +155,6 @@ VARIANTS: dict[str, LearnerConfig] = {
         ),
         regions="shared",
         speech_background=True,
-        task_sounds=True,
     ),
 }
 

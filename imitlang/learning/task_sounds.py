@@ -1,4 +1,4 @@
-"""The sounds heard with each task: a second speech channel for selection.
+"""The sounds heard with each task: a second speech channel for selection (a candidate, ``LearnerConfig.task_sounds``).
 
 The speech vector of II-A places a sound among k prototypes learned from the
 environment alone. Those prototypes are clusters of the environment's
