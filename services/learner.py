@@ -60,6 +60,11 @@ from .store import TeachingStore
 ROLE = "learner"
 
 
+def _sound(utterance) -> Sound:
+    """The :class:`~imitlang.speech.sound.Sound` of a message's utterance."""
+    return Sound(np.asarray(utterance.samples, np.float32), utterance.sample_rate)
+
+
 class LearnerService:
     """State of the learner role between messages."""
 
@@ -183,8 +188,7 @@ class LearnerService:
             missing = [i for i in self.setup.sound_ids if i not in self.sounds]
             if missing:
                 raise ValueError(f"an utterance arrived before the environment sounds {missing[:3]}...")
-            sounds = [Sound(np.asarray(m.samples, np.float32), m.sample_rate)
-                      for m in sorted(self.sounds.values(), key=lambda m: m.index)]
+            sounds = [_sound(m) for m in sorted(self.sounds.values(), key=lambda m: m.index)]
             if len(sounds) < 2:
                 raise ValueError(f"{len(sounds)} environment sounds received; the speech prototypes need at least 2")
             self.bus.state = "learning speech prototypes"
@@ -200,8 +204,7 @@ class LearnerService:
         if message.speech is not None:
             return np.array(message.speech, float)
 
-        sound = Sound(np.asarray(message.utterance.samples, np.float32), message.utterance.sample_rate)
-        return self.speech_encoder().encode(sound)
+        return self.speech_encoder().encode(_sound(message.utterance))
 
     def on_demo(self, item: Item, stored: bool = False) -> None:
         message = self.bus.parse(DemonstrationMessage, item)
@@ -272,10 +275,10 @@ class LearnerService:
             if self.setup.teaching:  # each learn request is one arrival
                 self.recorder.arrival_state(len(demos), state)
 
-        utterances = [None if m.speech is not None or m.utterance is None else
-                      Sound(np.asarray(m.utterance.samples, np.float32), m.utterance.sample_rate) for m, _ in received]
-        self.heard = (DemonstrationSounds.of(self.encoder, utterances)
-                      if self.learner.config.task_sounds else None)
+        self.heard = None
+        if self.learner.config.task_sounds:
+            self.heard = DemonstrationSounds.of(self.encoder, [None if m.speech is not None or m.utterance is None
+                                                               else _sound(m.utterance) for m, _ in received])
         result = self.learner.learn(observe, incremental=self.setup.incremental,
                                     arrival_observer=self.recorder.arrival_state,
                                     sound_dissimilarities=None if self.heard is None else self.heard.among_themselves())
@@ -346,7 +349,7 @@ class LearnerService:
         context = context_vector(np.array(scene.hand_start), np.array(scene.object_position), speech)
         sounds = None
         if self.heard is not None and scene.speech is None and scene.utterance is not None:
-            sounds = self.heard.to(Sound(np.asarray(scene.utterance.samples, np.float32), scene.utterance.sample_rate))
+            sounds = self.heard.to(_sound(scene.utterance))
         selection = self.learner.select(context, sounds)
         # a fresh policy with the episode's own EM starts: a redone episode reproduces the same path
         self.policy = self.learner.policy(selection.task, scene.episode)
