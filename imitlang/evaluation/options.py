@@ -12,6 +12,8 @@ import argparse
 import os
 from pathlib import Path
 
+from imitlang.io.run_ids import check_run_id
+
 __all__ = ["parse_seeds", "parse_floats", "non_negative_int", "positive_int", "non_negative_float", "seconds",
            "run_id", "output_folder", "output_file", "file_in_existing_folder", "endpoint",
            "add_experiment_options", "split_list", "GROUPING_METHODS"]
@@ -87,8 +89,6 @@ def seconds(text: str) -> float:
 def run_id(text: str) -> str:
     """An argparse type: a run id, one path component (``DIR/<run-id>.json``) and one key segment
     (``imitlang/<run-id>/...``): letters, digits, ``_``, ``-`` and ``.``, not ``.`` or ``..``."""
-    from imitlang.io.protocol import check_run_id
-
     try:
         return check_run_id(text)
     except ValueError as exc:

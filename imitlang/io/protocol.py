@@ -15,12 +15,12 @@ demonstrator made, and the distributed run reproduces the single-process one.
 from __future__ import annotations
 
 import json
-import re
 from typing import Annotated, Literal, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from imitlang.io.run_ids import check_run_id
 from imitlang.world import control
 from imitlang.world.control import CHECK_EVERY, EPISODE_LAPS
 
@@ -43,7 +43,6 @@ MAX_DEMONSTRATION_SAMPLES = 20_000
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec2 = tuple[Finite, Finite]
-_RUN_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
 class ProtocolError(ValueError):
@@ -403,14 +402,6 @@ class Keys:
 
 
 M = TypeVar("M", bound=Message)
-
-
-def check_run_id(run_id: str) -> str:
-    """The run id itself, if it is one path component and one key segment: letters, digits, ``_``, ``-`` and
-    ``.``, not ``.`` or ``..``; else ValueError."""
-    if not isinstance(run_id, str) or not _RUN_ID.match(run_id) or run_id in (".", ".."):
-        raise ValueError(f"run id {run_id!r} must be letters, digits, '_', '-' or '.' (one name, not '.' or '..')")
-    return run_id
 
 
 def encode(message: Message) -> bytes:
