@@ -258,3 +258,21 @@ def test_a_run_id_that_escapes_deletes_nothing_beside_the_output_folder(tmp_path
     assert "--run-id" in capsys.readouterr().err
     assert all((tmp_path / name / "kept.txt").read_text() == "mine" for name in ("victim.data", "victim.parts"))
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name, content, argv", [
+    ("bad.npz", b"PK\x03\x04 not a zip after all", ["group", "bad.npz"]),
+    ("deep.jsonl", b"[" * 100_000 + b"]" * 100_000 + b"\n", ["group", "deep.jsonl"]),
+    ("deep.json", b"[" * 100_000 + b"]" * 100_000, ["evaluate", "--scenario", "deep.json", "--speech", "oracle"]),
+], ids=["corrupt npz", "jsonl nested 100,000 deep", "scenario nested 100,000 deep"])
+def test_a_damaged_input_file_is_one_line_naming_it(name, content, argv, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / name).write_bytes(content)
+    try:
+        code = main(argv)
+    except SystemExit as exit_:
+        code = exit_.code
+    assert code == 2
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if "error" in line]
+    assert len(errors) == 1 and name in errors[0] and "Traceback" not in err, err

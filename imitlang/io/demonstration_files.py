@@ -29,6 +29,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -185,8 +186,10 @@ def read_demonstrations(path: str | Path) -> RecordedDemonstrations:
         demos = reader(path)
     except RecordingError:
         raise
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise RecordingError(f"{path}: {exc}") from None
+    except RecursionError:
+        raise RecordingError(f"{path}: nested too deep to be demonstrations") from None
     if len(demos) < 2:
         raise RecordingError(f"{path}: {len(demos)} demonstration(s); grouping needs at least 2")
     return demos

@@ -216,6 +216,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ScenarioError(f"scenario {source} is not JSON: line {exc.lineno} column {exc.colno}: {exc.msg}") from exc
+    except RecursionError:
+        raise ScenarioError(f"scenario {source}: nested too deep to be a scenario") from None
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
