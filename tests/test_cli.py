@@ -171,17 +171,22 @@ def test_help_of_each_command(argv, capsys):
     assert printed.startswith(f"usage: imitlang {' '.join(argv[:-1])} ") and "--help" in printed
 
 
-@pytest.mark.parametrize("argv, named", REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
-def test_a_bad_option_is_refused_in_one_line_naming_it(argv, named, capsys, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # the files named are relative: none of them exists, and nothing is written
-    (tmp_path / "demos.csv").write_text("demo,t,x,y\n")
+def _refusal(argv, capsys, marker):
+    """Run ``imitlang ARGV``, require exit status 2; the stderr lines holding ``marker``, and all of stderr."""
     try:
         code = main(argv)
     except SystemExit as exit_:
         code = exit_.code
     assert code == 2
     err = capsys.readouterr().err
-    errors = [line for line in err.splitlines() if "error:" in line]
+    return [line for line in err.splitlines() if marker in line], err
+
+
+@pytest.mark.parametrize("argv, named", REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
+def test_a_bad_option_is_refused_in_one_line_naming_it(argv, named, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the files named are relative: none of them exists, and nothing is written
+    (tmp_path / "demos.csv").write_text("demo,t,x,y\n")
+    errors, err = _refusal(argv, capsys, "error:")
     assert len(errors) == 1 and errors[0] == err.strip().splitlines()[-1] and named in errors[0], err
     assert "Traceback" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demos.csv"]
@@ -268,11 +273,5 @@ def test_a_run_id_that_escapes_deletes_nothing_beside_the_output_folder(tmp_path
 def test_a_damaged_input_file_is_one_line_naming_it(name, content, argv, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / name).write_bytes(content)
-    try:
-        code = main(argv)
-    except SystemExit as exit_:
-        code = exit_.code
-    assert code == 2
-    err = capsys.readouterr().err
-    errors = [line for line in err.splitlines() if "error" in line]
+    errors, err = _refusal(argv, capsys, "error")
     assert len(errors) == 1 and name in errors[0] and "Traceback" not in err, err

@@ -46,6 +46,7 @@ from imitlang.evaluation.scoring import majority_labels, score_tasks
 from imitlang.learning.demonstration import CONTEXT_CHANNELS, SPEECH_DIMS
 from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.learning.sharing import fit_shared_regions, with_background_channel
+from imitlang.learning.task_sounds import task_sound_vectors
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.speech.dtw import dtw_barycenter, dtw_to_many, pairwise_dtw
 from imitlang.speech.hearing import DemonstrationSounds
@@ -56,7 +57,10 @@ TRIPLES = ("1,5,9", "2,6,8", "0,3,7", "4,7,9", "3,5,6")
 
 
 def _mean_nearest(d, labels, n_tasks, n_near, leave=None):
-    """softmax(-mean of the n_near smallest dissimilarities to each task's members), rows of d."""
+    """softmax(-mean of the n_near smallest dissimilarities to each task's members), rows of d (the library's
+    ``task_sound_vectors`` for the nearest member alone)."""
+    if n_near == 1:
+        return task_sound_vectors(d, labels, n_tasks, leave_own=bool(leave))
     d = np.array(d, float)
     if leave is not None:
         np.fill_diagonal(d, np.inf)
