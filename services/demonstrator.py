@@ -15,12 +15,16 @@ stop.
 A role missing for longer than the grace period ends the run: the results
 file then says why and keeps every finished episode
 (:class:`imitlang.evaluation.records.FailedRun`), and the exit status is 1.
+SIGINT or SIGTERM ends it the same way, with the status ``interrupted``,
+the signal as the reason and exit status 130: a stopped run keeps what it
+finished.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import time
 
 import numpy as np
@@ -151,11 +155,26 @@ def run(args, bus: Service, recorder: Recorder, finished: list[RunEpisodeRecord]
                      run_id=keys.run_id, scenario=scenario.name, variant=config.name, processes=procs)
 
 
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: the run stops, keeping its finished episodes (a ``BaseException``, as
+    ``KeyboardInterrupt``, so that no ``except Exception`` on the way takes it for a fault)."""
+
+
+def _interrupt(signum, _frame) -> None:
+    raise Interrupted(f"interrupted by {signal.Signals(signum).name}")
+
+
+def _ignore(signals) -> None:
+    for signum in signals:
+        signal.signal(signum, signal.SIG_IGN)
+
+
 def serve(args) -> int:
     """Run the demonstrator: the whole experiment of one seed; returns the exit code."""
     os.environ.setdefault("RERUN_ANALYTICS", "off")
     recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     code = 0
+    previous = {s: signal.signal(s, _interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
     with Service(ROLE, args.run_id, args.connect, 30000, args.auth) as bus:
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
         finished: list[RunEpisodeRecord] = []
@@ -170,6 +189,13 @@ def serve(args) -> int:
             reason, code = f"failed: {exc}", 1
             _write(args.json, FailedRun(status="failed", reason=str(exc), seed=args.seed, run_id=args.run_id,
                                         episodes=finished))
+        except Interrupted as exc:
+            _ignore(previous)  # a second signal while writing does not cut the file short
+            log(ROLE, f"{exc}; {len(finished)} episodes finished")
+            reason, code = str(exc), 130
+            _write(args.json, FailedRun(status="interrupted", reason=str(exc), seed=args.seed, run_id=args.run_id,
+                                        episodes=finished))
+        _ignore(previous)  # the results are written: the others are told to stop, whatever arrives now
         bus.state = "stopping"
         bus.put(bus.keys.control, Control(command="stop", reason=reason))
         time.sleep(0.2)

@@ -37,7 +37,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from imitlang.evaluation.records import RunRecord, read_json
+from imitlang.evaluation.records import FailedRun, RunRecord, read_json, write_json
 from imitlang.evaluation.results import ORACLE_NOTE, print_episodes, print_results
 from imitlang.evaluation.setup import experiment_setup
 from imitlang.io.recording import save_blueprint, send_blueprint
@@ -322,13 +322,42 @@ def serve(args) -> int:
         print(f"\nwrote {rrd} and {results} in {time.monotonic() - started:.1f} s; "
               f"view it with: rerun {rrd}", flush=True)
         return 0
-    except KeyboardInterrupt:
-        print("[launcher] interrupted; stopping every process", file=sys.stderr, flush=True)
+    except KeyboardInterrupt as exc:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # stopping already: a second signal does not cut it short
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        print("[launcher] interrupted; the demonstrator writes what is finished, every process stops",
+              file=sys.stderr, flush=True)
+        _interrupted(runner, results, run_id, args.seed,
+                     signal.SIGTERM if str(exc) == "terminated" else signal.SIGINT)
+        shutil.rmtree(parts_dir, ignore_errors=True)
+        print(f"[launcher] interrupted; the finished episodes are in {results}", file=sys.stderr, flush=True)
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         runner.kill_all()
         shutil.rmtree(auth, ignore_errors=True)  # the run's passwords are of no use after it
+
+
+def _interrupted(runner: Supervisor, results: Path, run_id: str, seed: int, signum: signal.Signals) -> None:
+    """Stop an interrupted run so that its results file says so (``status: interrupted``).
+
+    The demonstrator, sent the same signal, writes its finished episodes and
+    tells the others to stop; when it had not started (or does not answer
+    within the grace of :func:`_stop`), the launcher writes the file itself.
+    """
+    demonstrator = runner.procs.get("demonstrator")
+    if demonstrator is not None and demonstrator.poll() is None:
+        demonstrator.send_signal(signum)
+        _stop({"demonstrator": demonstrator}, None, 15.0)
+    workers = {k: v for k, v in runner.procs.items() if k not in ("router", "demonstrator")}
+    _stop(workers, None, 10.0)
+    if "router" in runner.procs:
+        runner.procs["router"].send_signal(signal.SIGTERM)
+    _stop(runner.procs, runner.pgid, 5.0)
+    if not results.exists():
+        write_json(results, FailedRun(status="interrupted", reason=f"interrupted by {signum.name}", seed=seed,
+                                      run_id=run_id, episodes=[]))
 
 
 def framings_for(args) -> tuple[str, ...]:

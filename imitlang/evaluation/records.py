@@ -21,6 +21,7 @@ before the models.
 from __future__ import annotations
 
 import json
+import os
 import re
 import types
 import typing
@@ -186,10 +187,13 @@ class RunRecord(SeedRecord):
 
 
 class FailedRun(Record):
-    """What the demonstrator service writes when the run could not finish (its exit status is then 1)."""
+    """What the demonstrator service writes when the run could not finish (its exit status is then 1), or was
+    interrupted (SIGINT or SIGTERM of ``imitlang run``, whose exit status is then 130)."""
 
-    status: Literal["failed"] = Field(description="`failed`")
-    reason: str = Field(description="why: a role gone past its grace period, a request never answered, ...")
+    status: Literal["failed", "interrupted"] = Field(
+        description="`failed` (a fault ended it) or `interrupted` (SIGINT or SIGTERM)")
+    reason: str = Field(description="why: a role gone past its grace period, a request never answered, the signal, "
+                                    "...")
     seed: int = Field(description="the seed")
     run_id: str = Field(description="the run's id")
     episodes: list[RunEpisodeRecord] = Field(description="every episode finished before the failure")
@@ -203,10 +207,16 @@ R = TypeVar("R", bound=BaseModel)
 
 
 def write_json(path: str | Path, record: BaseModel) -> Path:
-    """Write a record as indented JSON (``Infinity`` and ``NaN`` as Python's ``json`` writes them)."""
+    """Write a record as indented JSON (``Infinity`` and ``NaN`` as Python's ``json`` writes them).
+
+    Written whole or not at all (a temporary file renamed over ``path``): a
+    process killed while writing leaves the previous file or none.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(record.model_dump(), indent=2, default=float) + "\n")
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(record.model_dump(), indent=2, default=float) + "\n")
+    os.replace(tmp, path)
     return path
 
 
