@@ -72,7 +72,7 @@ def add_credentials_options(parser: argparse.ArgumentParser) -> None:
 
 def add_learner_options(parser: argparse.ArgumentParser) -> None:
     add_role_options(parser)
-    parser.add_argument("--data-dir", default=None, metavar="DIR",
+    parser.add_argument("--data-dir", type=output_folder, default=None, metavar="DIR",
                         help="store what is taught here before acknowledging it; reload it on start")
 
 

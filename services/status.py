@@ -16,7 +16,12 @@ def serve(args) -> int:
     """Print each answering role's status (or JSON with ``args.json``); 1 when none answers."""
     keys = Keys(args.run_id)
     statuses = []
-    with zenoh.open(client_config(args.connect, int(args.timeout * 1000), args.auth, "status")) as session:
+    try:
+        session = zenoh.open(client_config(args.connect, int(args.timeout * 1000), args.auth, "status"))
+    except zenoh.ZError:
+        print(f"imitlang: no router answered on {args.connect} within {args.timeout:g} s (--connect)", file=sys.stderr)
+        return 1
+    with session:
         for reply in session.get(keys.status(args.role or "*"), timeout=args.timeout, **ALL_REPLIES):
             if reply.ok is not None:
                 statuses.append(decode(StatusMessage, reply.ok.payload.to_bytes()))

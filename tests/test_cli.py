@@ -9,6 +9,7 @@ import argparse
 import importlib.metadata
 import json
 import re
+import socket
 import stat
 import subprocess
 import sys
@@ -110,6 +111,7 @@ REFUSED = [
     (["credentials", "--out", "/etc/passwd/auth"], "--out"),
     (["teach", "--url-file", "nowhere/url"], "--url-file"),
     (["evaluate", "--json", "."], "--json"),
+    (["learner", "--run", "r", "--data-dir", "/etc/passwd"], "--data-dir"),
 ]
 
 #: Where each command really runs: a test here, or the one elsewhere that runs it (not repeated here).
@@ -275,3 +277,14 @@ def test_a_damaged_input_file_is_one_line_naming_it(name, content, argv, tmp_pat
     (tmp_path / name).write_bytes(content)
     errors, err = _refusal(argv, capsys, "error")
     assert len(errors) == 1 and name in errors[0] and "Traceback" not in err, err
+
+
+def test_status_with_no_router_is_one_line_naming_the_endpoint():
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    done = subprocess.run([sys.executable, "-m", "imitlang", "status", "--run", "r", "--connect",
+                           f"tcp/127.0.0.1:{port}", "--timeout", "1"], capture_output=True, text=True, timeout=60)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 1 and len(lines) == 1, done.stderr
+    assert f"tcp/127.0.0.1:{port}" in lines[0] and "--connect" in lines[0]
