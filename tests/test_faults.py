@@ -83,14 +83,31 @@ def test_router_stopped_5_s_during_teaching_and_during_reproduction(tmp_path, sc
         assert record["episodes"][2]["attempts"] >= 2
 
 
-def test_learner_stopped_20_s(tmp_path, scenario_file, undisturbed):
+def _paused(deployment: Deployment, role: str, seconds: float) -> None:
+    deployment.signal(role, signal.SIGSTOP)
+    time.sleep(seconds)
+    deployment.signal(role, signal.SIGCONT)
+
+
+def test_learner_paused_12_s_while_taught_and_robot_25_s_while_reproducing(tmp_path, scenario_file, undisturbed):
     with Deployment(tmp_path, scenario_file, SEED, grace=30.0) as d:
         d.start_all()
+        d.wait_for("learner", "(3 of 20)", 90)
+        _paused(d, "learner", 12.0)
         d.wait_for("demonstrator", "episode 0:", 120)
         time.sleep(0.3)
-        d.signal("learner", signal.SIGSTOP)
-        time.sleep(20.0)
-        d.signal("learner", signal.SIGCONT)
+        _paused(d, "robot", 25.0)
+        complete_and_equal(d, undisturbed)
+
+
+def test_learner_paused_25_s_while_taught_and_12_s_while_reproducing(tmp_path, scenario_file, undisturbed):
+    with Deployment(tmp_path, scenario_file, SEED, grace=30.0) as d:
+        d.start_all()
+        d.wait_for("learner", "(3 of 20)", 90)
+        _paused(d, "learner", 25.0)
+        d.wait_for("demonstrator", "episode 0:", 120)
+        time.sleep(0.3)
+        _paused(d, "learner", 12.0)
         complete_and_equal(d, undisturbed)
 
 
@@ -163,3 +180,34 @@ def test_no_process_outlives_a_launcher_killed_with_sigkill(tmp_path, scenario_f
     while _pids_of_run("orphans") and time.monotonic() < deadline:
         time.sleep(0.2)
     assert _pids_of_run("orphans") == []
+
+
+def test_sigint_of_imitlang_run_writes_the_finished_episodes_and_removes_the_parts(tmp_path, scenario_file,
+                                                                                     undisturbed):
+    run = Launched(tmp_path, scenario_file, "interrupted")
+    run.read_until("episode 0:", 120)
+    run.proc.send_signal(signal.SIGINT)
+    output = run.rest(60)
+    assert run.proc.returncode == 130, output[-4000:]
+    record = json.loads((tmp_path / "interrupted.json").read_text())
+    assert record["status"] == "interrupted" and record["reason"] == "interrupted by SIGINT"
+    finished = record["episodes"]
+    assert len(finished) >= 1
+    assert [(e["selected_task"], e["ticks"]) for e in finished] == [
+        (e["selected_task"], e["ticks"]) for e in undisturbed["episodes"][:len(finished)]]
+    assert not (tmp_path / "interrupted.parts").exists()
+    assert not (tmp_path / "interrupted.data" / "auth").exists()
+    assert _pids_of_run("interrupted") == []
+
+
+def test_sigterm_of_imitlang_run_while_teaching_says_interrupted(tmp_path, scenario_file):
+    run = Launched(tmp_path, scenario_file, "terminated")
+    run.read_until("(3 of 20)", 120)
+    run.proc.send_signal(signal.SIGTERM)
+    output = run.rest(60)
+    assert run.proc.returncode == 130, output[-4000:]
+    record = json.loads((tmp_path / "terminated.json").read_text())
+    assert record["status"] == "interrupted" and record["reason"] == "interrupted by SIGTERM"
+    assert record["episodes"] == []
+    assert not (tmp_path / "terminated.parts").exists()
+    assert _pids_of_run("terminated") == []
