@@ -100,6 +100,8 @@ class Service(Endpoint):
         super().__init__(role, run_id)
         self._declared: list[Any] = []
         self._publishers: dict[str, zenoh.Publisher] = {}
+        #: Tries of :meth:`request` beyond each request's first (a timeout or a miss), for the results.
+        self.requests_asked_again = 0
         self.session = zenoh.open(client_config(connect, connect_timeout_ms, auth_dir, role))
         self._token = self.session.liveliness().declare_token(self.keys.alive(role))
         self.queryable(self.keys.status(role), direct=self._reply_status)
@@ -195,6 +197,7 @@ class Service(Endpoint):
                                f"{max(give_up - time.monotonic(), 0):.0f} s left of {deadline:g} s): asking again")
             if time.monotonic() + pause > give_up:
                 raise TimeoutError(f"no reply on {key} within {deadline:g} s ({tries} tries)")
+            self.requests_asked_again += 1
             if on_miss is not None:
                 on_miss()
             time.sleep(pause)

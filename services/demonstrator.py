@@ -182,6 +182,7 @@ def serve(args) -> int:
             record = run(args, bus, recorder, finished)
             if not any(p.role == ROLE for p in record.processes):
                 record.processes.append(bus.info)
+            record.requests_asked_again = bus.requests_asked_again
             _write(args.json, record)
             reason = "done"
         except (RunFailed, TimeoutError, ProtocolError, ValueError) as exc:

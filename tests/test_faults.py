@@ -108,7 +108,8 @@ def test_learner_paused_25_s_while_taught_and_12_s_while_reproducing(tmp_path, s
         d.wait_for("demonstrator", "episode 0:", 120)
         time.sleep(0.3)
         _paused(d, "learner", 12.0)
-        complete_and_equal(d, undisturbed)
+        record = complete_and_equal(d, undisturbed)
+        assert record["requests_asked_again"] >= 1  # the demonstration sent during the pause was asked again
 
 
 def test_a_fault_longer_than_the_grace_ends_the_run_and_keeps_the_finished_episodes(tmp_path, scenario_file,

@@ -177,6 +177,9 @@ class RunRecord(SeedRecord):
     episodes: list[RunEpisodeRecord] = Field(description="per reproduction scene, in order")
     status: Literal["complete"] = Field(description="`complete`")
     episodes_redone: int = Field(description="episodes run more than once (`attempts` > 1)")
+    requests_asked_again: int = Field(0, description="the demonstrator's requests asked again after a timeout or "
+                                                     "no answer (tries beyond each request's first; the log has "
+                                                     "each with its deadline)")
     speech_source: dict[str, Any] = Field(description="the hearing's description, as `speech` of `evaluate`'s file")
     labels: list[int] = Field(description="found task of each demonstration, in the order the learner took them")
     truth: list[str] = Field(description="true task of each demonstration, in the same order")
