@@ -30,7 +30,11 @@ BEFORE = {ResultsFile: ROOT / "tests" / "data" / "evaluate-before-models.json",
 @pytest.mark.parametrize("model", list(BEFORE), ids=lambda m: m.__name__)
 def test_a_file_written_before_the_models_reads_and_is_written_back_the_same(model, tmp_path):
     record = read_json(model, BEFORE[model])
-    assert BEFORE[model].read_text() == write_json(tmp_path / "again.json", record).read_text()
+    before = json.loads(BEFORE[model].read_text())
+    again = json.loads(write_json(tmp_path / "again.json", record).read_text())
+    added = {name for name, field in model.model_fields.items() if not field.is_required()} - set(before)
+    assert {key: value for key, value in again.items() if key not in added} == before  # fields added later: defaults
+    assert all(again[name] == model.model_fields[name].default for name in added)
 
 
 def _episode(error: float) -> EpisodeRecord:
