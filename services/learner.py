@@ -22,11 +22,14 @@ holds is accepted if identical (a resend) and refused otherwise; every
 refusal is an ``error/learner`` message and counted in its status. With
 ``--data-dir`` it stores each accepted message before acknowledging it and,
 restarted on the same folder, takes up where it was
-(:class:`imitlang.services.store.TeachingStore`).
+(:class:`imitlang.services.store.TeachingStore`), after checking the
+folder: a file missing, damaged, unexpected or refused is set aside, named
+in one line, and sent again by the demonstrator (:meth:`LearnerService.restore`).
 """
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import replace
 
@@ -39,11 +42,13 @@ from imitlang.io.protocol import (
     LearnerHoldings,
     LearnRequest,
     LearnResult,
+    ProtocolError,
     RobotCommand,
     RobotState,
     SceneMessage,
     SelectionMessage,
     SoundMessage,
+    decode,
 )
 from imitlang.io.recording import Recorder
 from imitlang.learning.demonstration import Demonstration, context_vector
@@ -58,6 +63,16 @@ from .endpoint import Endpoint, Handlers, Item, Peers, log
 from .store import TeachingStore
 
 ROLE = "learner"
+
+
+class SetAside(Exception):
+    """A message taken up from the data folder that the learner refuses: its file is moved aside."""
+
+
+def _has_utterance(payload: bytes) -> bool:
+    """Whether a stored demonstration (valid JSON, checked by the store) carries a waveform to hear."""
+    body = json.loads(payload)
+    return isinstance(body, dict) and body.get("utterance") is not None
 
 
 def _sound(utterance) -> Sound:
@@ -121,21 +136,42 @@ class LearnerService:
         return LearnerHoldings(setup=self.setup is not None, sound_ids=sorted(self.sounds),
                                demonstration_ids=sorted(self.demos), learned=self.learned is not None)
 
+    # -- what the teaching handlers answer: over the bus, or, for a stored message, to :meth:`restore` -------
+    def parse(self, model, item: Item):
+        """:meth:`Endpoint.parse`; a stored message that is not valid raises :class:`SetAside` instead."""
+        if item.kind != "stored":
+            return self.bus.parse(model, item)
+        try:
+            return decode(model, item.payload)
+        except ProtocolError as exc:
+            raise SetAside(str(exc)) from None
+
+    def refuse(self, item: Item, problem: str, reason: str = "invalid") -> None:
+        """:meth:`Endpoint.reject`; a stored message raises :class:`SetAside` instead, as no one asked for it."""
+        if item.kind == "stored":
+            raise SetAside(problem)
+        self.bus.reject(item, problem, reason)
+
+    def ack(self, item: Item, message_id: str, detail: str = "") -> None:
+        """:meth:`Endpoint.ack` of a query (a stored message has no one to answer)."""
+        if item.query is not None:
+            self.bus.ack(item, message_id, detail=detail)
+
     # -- teaching ---------------------------------------------------------
     def on_setup(self, item: Item, stored: bool = False) -> None:
-        setup = self.bus.parse(ExperimentSetup, item)
+        setup = self.parse(ExperimentSetup, item)
         if setup is None:
             return
         if self.setup is not None:
             if setup == self.setup:  # a resend: nothing changes
-                self.bus.ack(item, "setup", detail="held already")
+                self.ack(item, "setup", detail="held already")
             else:
-                self.bus.reject(item, "a different setup arrived for a run already set up", "conflict")
+                self.refuse(item, "a different setup arrived for a run already set up", "conflict")
             return
         try:
             config = learner_config(setup.variant)
         except ValueError as exc:
-            self.bus.reject(item, str(exc))
+            self.refuse(item, str(exc))
             return
         if not stored:
             self.store.save_setup(item.payload)
@@ -143,42 +179,40 @@ class LearnerService:
         self.learner = Learner(config, SeedStreams.from_seed(setup.seed).learner, setup.seed)
         self.bus.state = "receiving demonstrations"
         log(ROLE, f"set up: seed {setup.seed}, variant {setup.variant}, {setup.n_demonstrations} demonstrations")
-        if item.query is not None:
-            self.bus.ack(item, "setup")
+        self.ack(item, "setup")
 
     def _admit(self, item: Item, message_id: str, announced: list[str], held: dict, message, kind: str) -> bool:
         """Whether a sound or demonstration may be taken: set up, announced, and new or identical."""
         if self.setup is None:
-            self.bus.reject(item, f"{kind} {message_id!r} before learner/setup", "order")
+            self.refuse(item, f"{kind} {message_id!r} before learner/setup", "order")
             return False
         if announced and message_id not in announced:
-            self.bus.reject(item, f"{kind} {message_id!r} was not announced in the setup", "not announced")
+            self.refuse(item, f"{kind} {message_id!r} was not announced in the setup", "not announced")
             return False
         if message_id in held:
             previous = held[message_id][0] if isinstance(held[message_id], tuple) else held[message_id]
             if previous == message:
-                self.bus.ack(item, message_id, detail="held already")
+                self.ack(item, message_id, detail="held already")
             else:
-                self.bus.reject(item, f"a different {kind} under the id {message_id!r}, which is held", "conflict")
+                self.refuse(item, f"a different {kind} under the id {message_id!r}, which is held", "conflict")
             return False
         if self.learned is not None and not self.setup.teaching:
-            self.bus.reject(item, f"{kind} {message_id!r} after the learner has grouped", "order")
+            self.refuse(item, f"{kind} {message_id!r} after the learner has grouped", "order")
             return False
         return True
 
     def on_sound(self, item: Item, stored: bool = False) -> None:
-        message = self.bus.parse(SoundMessage, item)
+        message = self.parse(SoundMessage, item)
         if message is None or not self._admit(item, message.id, self.setup.sound_ids if self.setup else [],
                                                self.sounds, message, "sound"):
             return
         if self.encoder is not None:
-            self.bus.reject(item, f"sound {message.id!r} after the speech prototypes were learned", "order")
+            self.refuse(item, f"sound {message.id!r} after the speech prototypes were learned", "order")
             return
         if not stored:
             self.store.save_sound(message.id, item.payload)
         self.sounds[message.id] = message
-        if item.query is not None:
-            self.bus.ack(item, message.id)
+        self.ack(item, message.id)
 
     def speech_encoder(self):
         """The speech prototypes, learned on first use from the environment sounds received."""
@@ -207,7 +241,7 @@ class LearnerService:
         return self.speech_encoder().encode(_sound(message.utterance))
 
     def on_demo(self, item: Item, stored: bool = False) -> None:
-        message = self.bus.parse(DemonstrationMessage, item)
+        message = self.parse(DemonstrationMessage, item)
         if message is None or not self._admit(item, message.id, self.setup.demonstration_ids if self.setup else [],
                                                self.demos, message, "demonstration"):
             return
@@ -215,15 +249,14 @@ class LearnerService:
             speech = self.speech_of(message)
             Demonstration(*message.arrays(), speech, id=message.id)  # validates shapes and values
         except ValueError as exc:
-            self.bus.reject(item, str(exc))
+            self.refuse(item, str(exc))
             return
         if not stored:
             self.store.save_demo(message.id, item.payload)
         self.demos[message.id] = (message, speech)
         if not stored:
             log(ROLE, f"holds demonstration {message.id} ({len(self.demos)} of {self.setup.n_demonstrations})")
-        if item.query is not None:
-            self.bus.ack(item, message.id)
+        self.ack(item, message.id)
 
     def on_learn(self, item: Item) -> None:
         request = self.bus.parse(LearnRequest, item)
@@ -307,21 +340,83 @@ class LearnerService:
                            certain_fraction=float(result.certain_fraction()), tasks=self.tasks, steps=len(states))
 
     def restore(self) -> None:
-        """Take up what the data folder holds: the setup, the sounds, the demonstrations, the grouping."""
+        """Take up what the data folder holds: the setup, the sounds, the demonstrations, the grouping.
+
+        Whatever the folder holds, the learner comes up: the store sets aside
+        what is missing, damaged or unexpected (:meth:`TeachingStore.load`),
+        and this method what the handlers refuse, each named in one line. What
+        is set aside is not held, so the demonstrator sends it again (it asks
+        ``learner/holds``); a stored setup refused leaves the learner empty,
+        to be taught from the start. The grouping is restored only when
+        learning again from the demonstrations held gives the labels
+        ``learned.json`` holds (:meth:`_restore_grouping`).
+        """
         held = self.store.load()
-        if held["setup"] is None:
+        keys = self.bus.keys
+        if held["setup"] is None or not self._take_up("setup.json", self.on_setup, keys.learner_setup, held["setup"]):
             return
-        self.on_setup(Item("stored", self.bus.keys.learner_setup, held["setup"]), stored=True)
         for sid, payload in held["sounds"].items():
-            self.on_sound(Item("stored", self.bus.keys.sound(sid), payload), stored=True)
+            self._take_up(f"sounds/{sid}.json", self.on_sound, keys.sound(sid), payload)
+        missing = [i for i in self.setup.sound_ids if i not in self.sounds] if self.setup.encoder else []
+        waiting = [did for did, payload in held["demos"].items() if missing and _has_utterance(payload)]
+        if waiting:  # not damaged: their utterances are heard once the sounds are sent again, with them
+            log(ROLE, f"{len(waiting)} stored demonstrations wait for the environment sounds "
+                      f"{', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}, which are not held")
         for did, payload in held["demos"].items():
-            self.on_demo(Item("stored", self.bus.keys.demo(did), payload), stored=True)
-        log(ROLE, f"restored from {self.store.folder}: {len(self.sounds)} sounds, {len(self.demos)} demonstrations")
+            if did not in waiting:
+                self._take_up(f"demos/{did}.json", self.on_demo, keys.demo(did), payload)
+        log(ROLE, f"restored from {self.store.folder}: {len(self.sounds)} sounds, {len(self.demos)} demonstrations"
+                  + (f"; set aside: {', '.join(self.store.set_aside_files)}" if self.store.set_aside_files else ""))
         if held["learned"] is not None:
-            self.learned = self._learn(LearnRequest(demonstration_ids=held["learned"]["demonstration_ids"]))
-            self.learned_ids = list(held["learned"]["demonstration_ids"])
-            if self.learned.labels != held["learned"]["labels"]:
-                raise RuntimeError("learning again from the stored demonstrations gave other tasks")
+            self._restore_grouping(held["learned"])
+
+    def _take_up(self, relative: str, handler, key: str, payload: bytes) -> bool:
+        """Hand a stored message to its handler; set its file aside when it is refused. Whether it was taken."""
+        try:
+            handler(Item("stored", key, payload), stored=True)
+            return True
+        except SetAside as exc:
+            why = f"the learner refuses it: {exc}"
+        except Exception as exc:  # noqa: BLE001 - whatever a stored file holds, the learner comes up
+            why = f"the learner cannot take it: {type(exc).__name__}: {exc}"
+        self.store.set_aside(relative, why)
+        return False
+
+    def _restore_grouping(self, learned: dict) -> None:
+        """Group again as ``learned.json`` says, and keep the grouping only if it gives the same labels.
+
+        A grouping that cannot be given again exactly is dropped rather than
+        served, since the demonstrator may hold the labels it was told: the
+        learner reports ``learned=False``, refuses scenes naming what it set
+        aside, and groups again when asked (the demonstrator, told of the
+        refusal, teaches it again: :class:`~imitlang.services.remote_roles.RemoteLearner`).
+        """
+        ids = list(learned["demonstration_ids"])
+        gone = [i for i in ids if i not in self.demos]
+        announced = set(self.setup.demonstration_ids)
+        problem = (f"it names demonstrations not held: {', '.join(gone[:5])}" if gone
+                   else "it does not name the announced demonstrations" if announced and set(ids) != announced
+                   else "it names fewer than 2 demonstrations" if len(ids) < 2 else None)
+        if problem is None:
+            try:
+                result = self._learn(LearnRequest(demonstration_ids=ids))
+            except Exception as exc:  # noqa: BLE001 - the learner comes up without the grouping
+                problem = f"grouping again failed: {type(exc).__name__}: {exc}"
+            else:
+                if result.labels == learned["labels"]:
+                    self.learned, self.learned_ids = result, ids
+                    return
+                problem = ("warning: learning again from the stored demonstrations gives other labels than it "
+                           "holds; the grouping is dropped, to be done again when asked")
+        self._forget_grouping()
+        self.store.set_aside("learned.json", problem)
+
+    def _forget_grouping(self) -> None:
+        """Back to a learner that holds the demonstrations but has not grouped them (a fresh seed stream)."""
+        self.learner = Learner(learner_config(self.setup.variant), SeedStreams.from_seed(self.setup.seed).learner,
+                               self.setup.seed)
+        self.learned, self.learned_ids, self.tasks, self.heard = None, [], [], None
+        self.bus.state = "receiving demonstrations"
 
     # -- reproduction ---------------------------------------------------------
     def on_scene(self, item: Item) -> None:
@@ -329,7 +424,9 @@ class LearnerService:
         if scene is None:
             return
         if self.learner is None or self.learner.regions is None:
-            self.bus.reject(item, "scene before the learner has grouped its demonstrations", "order")
+            aside = self.store.set_aside_files
+            self.bus.reject(item, "scene before the learner has grouped its demonstrations" + (
+                f" (at start it set aside {', '.join(aside)} of its data folder)" if aside else ""), "order")
             return
         if self.setup.n_episodes and scene.episode >= self.setup.n_episodes:
             self.bus.reject(item, f"scene {scene.episode}: the setup announced {self.setup.n_episodes}",
