@@ -186,11 +186,15 @@ class RemoteLearner:
         self.learn_timeout = learn_timeout
         self.passes = passes
         self.lives: dict[str, int] = {}
+        self._lesson: tuple[ExperimentSetup, list[SoundMessage], list[DemonstrationMessage]] | None = None
+        self._learned: LearnResult | None = None
 
     def learn(self, lesson: Lesson) -> FoundTasks:
         """Announce the lesson, send what the learner does not hold, have it group; again after each restart."""
         setup, sounds, demos = lesson_messages(lesson, self.hearing)
+        self._lesson = (setup, sounds, demos)
         result = self._teach(setup, sounds, demos)
+        self._learned = result
         log(ROLE, f"sent {len(sounds)} environment sounds and {len(demos)} demonstrations")
         return FoundTasks(np.array(result.labels), result.n_tasks, result.certain_fraction,
                           [t.framing for t in result.tasks], [t.speech_triggers for t in result.tasks],
@@ -235,9 +239,34 @@ class RemoteLearner:
         """Send the learner what it perceives of the scene (``attempt``: 1, 2, ... when redone); its choice."""
         self.lives = self.watch.lives()
         message = scene_message(scene, attempt)
-        selection: SelectionMessage = self.bus.request(self.bus.keys.scene(scene.episode), message, SelectionMessage,
-                                                       timeout=30.0, deadline=self.deadline, on_miss=self.watch.pump)
+        try:
+            selection = self._select(scene, message)
+        except ProtocolError:
+            if not self._lost_its_grouping():
+                raise
+            self._teach_again()
+            self.lives = self.watch.lives()
+            selection = self._select(scene, message)
         return Choice(selection.task, selection.framing)
+
+    def _select(self, scene: Scene, message: SceneMessage) -> SelectionMessage:
+        return self.bus.request(self.bus.keys.scene(scene.episode), message, SelectionMessage, timeout=30.0,
+                                deadline=self.deadline, on_miss=self.watch.pump)
+
+    def _lost_its_grouping(self) -> bool:
+        """Whether a learner that refused a scene holds no grouping (it set a damaged file aside at restart)."""
+        if self._lesson is None:
+            return False
+        holds: LearnerHoldings = self.bus.request(self.bus.keys.learner_holds, None, LearnerHoldings,
+                                                  deadline=self.deadline, on_miss=self.watch.pump)
+        return not holds.learned
+
+    def _teach_again(self) -> None:
+        """Resend what the learner lost and have it group again: the same tasks, or the run fails."""
+        log(ROLE, "the learner lost its grouping (a damaged data folder); teaching it again")
+        result = self._teach(*self._lesson)
+        if result.labels != self._learned.labels:
+            raise RunFailed("the learner, taught again after losing its grouping, found other tasks")
 
 
 class RemoteRobot:
