@@ -214,17 +214,22 @@ class LearnerService:
         self.sounds[message.id] = message
         self.ack(item, message.id)
 
+    def environment_sounds(self) -> list[Sound]:
+        """The sounds the speech prototypes are learned from, in order; ``ValueError`` when they cannot be yet."""
+        if self.setup is None or self.setup.encoder is None:
+            raise ValueError("an utterance arrived, but the setup carries no speech-encoder settings")
+        missing = [i for i in self.setup.sound_ids if i not in self.sounds]
+        if missing:
+            raise ValueError(f"an utterance arrived before the environment sounds {missing[:3]}...")
+        sounds = [_sound(m) for m in sorted(self.sounds.values(), key=lambda m: m.index)]
+        if len(sounds) < 2:
+            raise ValueError(f"{len(sounds)} environment sounds received; the speech prototypes need at least 2")
+        return sounds
+
     def speech_encoder(self):
         """The speech prototypes, learned on first use from the environment sounds received."""
         if self.encoder is None:
-            if self.setup is None or self.setup.encoder is None:
-                raise ValueError("an utterance arrived, but the setup carries no speech-encoder settings")
-            missing = [i for i in self.setup.sound_ids if i not in self.sounds]
-            if missing:
-                raise ValueError(f"an utterance arrived before the environment sounds {missing[:3]}...")
-            sounds = [_sound(m) for m in sorted(self.sounds.values(), key=lambda m: m.index)]
-            if len(sounds) < 2:
-                raise ValueError(f"{len(sounds)} environment sounds received; the speech prototypes need at least 2")
+            sounds = self.environment_sounds()
             self.bus.state = "learning speech prototypes"
             self.encoder = encoder_from_settings(self.setup.encoder).fit(
                 sounds, SeedStreams.from_seed(self.setup.seed).prototypes)
@@ -245,18 +250,24 @@ class LearnerService:
         if message is None or not self._admit(item, message.id, self.setup.demonstration_ids if self.setup else [],
                                                self.demos, message, "demonstration"):
             return
+        heard = message.speech is None
+        prototypes_first = heard and self.encoder is None
         try:
-            speech = self.speech_of(message)
-            Demonstration(*message.arrays(), speech, id=message.id)  # validates shapes and values
+            Demonstration(*message.arrays(), [0.0] if heard else message.speech, id=message.id)  # shapes, values
+            if prototypes_first:
+                self.environment_sounds()  # what the prototypes need: refused now, not after the acknowledgement
         except ValueError as exc:
             self.refuse(item, str(exc))
             return
         if not stored:
             self.store.save_demo(message.id, item.payload)
-        self.demos[message.id] = (message, speech)
+        if prototypes_first:  # long work next: acknowledged as held first, so the sender waits for nothing
+            self.ack(item, message.id, detail="held; learning the speech prototypes to hear it")
+        self.demos[message.id] = (message, self.speech_of(message))
         if not stored:
             log(ROLE, f"holds demonstration {message.id} ({len(self.demos)} of {self.setup.n_demonstrations})")
-        self.ack(item, message.id)
+        if not prototypes_first:
+            self.ack(item, message.id)
 
     def on_learn(self, item: Item) -> None:
         request = self.bus.parse(LearnRequest, item)

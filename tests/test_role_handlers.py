@@ -32,6 +32,8 @@ from imitlang.io.protocol import (
     RobotCommand,
     RobotState,
     SelectionMessage,
+    SoundMessage,
+    Utterance,
 )
 from imitlang.io.recording import Recorder
 from imitlang.learning.multitask_learner import learner_config
@@ -140,6 +142,45 @@ def test_resends_are_acknowledged_and_a_different_message_under_a_held_id_is_ref
     again = _ask(bus, service, keys.learner_learn, LearnRequest(demonstration_ids=[m.id for m in messages]))
     assert again == result  # asked again: the same answer, not a new grouping
     assert bus.refusals == {"conflict": 2} and bus.status().errors == 2
+
+
+class _SlowPrototypes:
+    """A stand-in speech encoder whose fitting checks that the demonstration was acknowledged before it."""
+
+    k = 2
+    prototype_sounds_ = []
+
+    def __init__(self, queries: list) -> None:
+        self.queries = queries
+
+    def fit(self, sounds, rng):
+        assert all(q.answered for q in self.queries), "the learner learned its prototypes before acknowledging"
+        return self
+
+    def encode(self, sound):
+        return np.ones(self.k)
+
+
+def test_the_first_heard_demonstration_is_acknowledged_as_held_before_the_long_work(taught, monkeypatch):
+    _, _, setup, messages = taught
+    bus, service = _learner()
+    rng = np.random.default_rng(0)
+    sounds = [SoundMessage(id=f"env-{i}", index=i, sample_rate=16000, samples=rng.normal(0, 0.1, 4000).tolist())
+              for i in range(3)]
+    heard = setup.model_copy(update={"encoder": {"k": 2}, "sound_ids": [m.id for m in sounds]})
+    first = messages[0].model_copy(update={"speech": None, "utterance": Utterance(
+        sample_rate=16000, samples=rng.normal(0, 0.1, 4000).tolist())})
+    queries: list = []
+    monkeypatch.setattr("imitlang.services.learner.encoder_from_settings",
+                        lambda settings: _SlowPrototypes(queries))
+    assert _ask(bus, service, bus.keys.learner_setup, heard).ok
+    for m in sounds:
+        assert _ask(bus, service, bus.keys.sound(m.id), m).ok
+    queries.append(bus.ask(bus.keys.demo(first.id), first))
+    bus.serve(service.handle)
+    assert queries[0].answer.ok and queries[0].answer.detail.startswith("held")
+    assert first.id in service.demos and service.encoder is not None
+    assert _ask(bus, service, bus.keys.demo(first.id), first).detail == "held already"
 
 
 def test_what_the_setup_did_not_announce_is_refused(taught):
