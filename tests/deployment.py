@@ -37,6 +37,27 @@ def pids_matching(pattern: str) -> list[str]:
     return [line for line in done.stdout.splitlines() if line.strip() and line.split()[0] != own]
 
 
+class CpuHogs:
+    """``per_core`` busy processes per core (plain Python loops) for at most ``seconds``: a loaded machine.
+
+    Each ends by itself when its time is up, so a test that fails cannot
+    leave them behind; leaving the ``with`` block ends them at once.
+    """
+
+    def __init__(self, per_core: int = 2, seconds: float = 300.0) -> None:
+        loop = f"import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end: pass\n"
+        self.procs = [subprocess.Popen([sys.executable, "-c", loop]) for _ in range(per_core * (os.cpu_count() or 1))]
+
+    def __enter__(self) -> "CpuHogs":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for p in self.procs:
+            p.kill()
+        for p in self.procs:
+            p.wait(10)
+
+
 def short_scenario(folder: Path) -> Path:
     """paper2010 with one reproduction scene per task (five episodes), as a scenario file."""
     from imitlang.world.scenario import load_scenario

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from deployment import GROUPING_STATES
+from deployment import GROUPING_STATES, CpuHogs
 
 from imitlang.evaluation.records import RunRecord, read_json
 
@@ -129,18 +129,20 @@ def test_distributed_run_matches_run_seed(run, scenario_file):
     _same_as(record, reference)
 
 
-def test_with_audio_the_learner_hears_for_itself_and_matches_run_seed(tmp_path, scenario_file):
+def test_with_audio_the_learner_hears_for_itself_and_matches_run_seed_on_a_loaded_machine(tmp_path, scenario_file):
     """The learner learns the speech prototypes from the environment waveforms and encodes every
-    utterance itself, with the same result as the single-process experiment."""
+    utterance itself, with the same result as the single-process experiment, while two busy processes
+    per core run beside it (the long work of the first heard demonstration times out no request)."""
     from imitlang.evaluation.experiment import run_seed
     from imitlang.evaluation.setup import make_hearing
     from imitlang.learning.multitask_learner import learner_config
     from imitlang.world.scenario import load_scenario
 
-    done = subprocess.run(
-        [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario_file), "--seed", "1",
-         "--out", str(tmp_path), "--run-id", "itest-audio", "--timeout", "240"],
-        cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
+    with CpuHogs(per_core=2, seconds=400):
+        done = subprocess.run(
+            [sys.executable, "-m", "imitlang", "run", "--scenario", str(scenario_file), "--seed", "1",
+             "--out", str(tmp_path), "--run-id", "itest-audio", "--timeout", "400"],
+            cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=450)
     output = done.stdout + done.stderr
     assert done.returncode == 0, output[-3000:]
     assert "learned 3 speech prototypes from 50 environment sounds" in output
