@@ -22,6 +22,10 @@ runs on one worker thread, in the order the page asked; a bad input (a field
 missing or of the wrong kind, an empty drawing, a sound too long, a broken
 upload, a refusal by the learner) is a 400 with the reason in one line, and
 nothing is kept of it.
+
+Another local process, without the token, may still open connections and
+send what it likes; :mod:`imitlang.services.page_limits` bounds what that
+costs the page (issue 24, item 4).
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import hmac
 import json
 import secrets
 import signal
+import socket
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
@@ -81,12 +86,26 @@ from imitlang.world.control import CHECK_EVERY
 from imitlang.world.scenario import load_scenario
 
 from .bus import Service, log
+from .page_limits import (
+    MAX_DRAWN_POINTS,
+    MAX_REQUEST_BYTES,
+    Connections,
+    PageLimits,
+    PageSite,
+    Refusal,
+    RefusalLog,
+    check_drawn_length,
+    check_lengths,
+    loop_errors,
+    page_socket,
+    parse_json,
+    read_body,
+    server_logger,
+)
 from .security import write_private
 
 ROLE = "teacher"
 TOKEN_HEADER = "X-Imitlang-Token"
-#: Largest request the page may send (a 10 s WAV at 96 kHz in base64 is under 3 MiB).
-MAX_REQUEST_BYTES = 16 * 1024 * 1024
 
 
 # -- what the page sends ----------------------------------------------------------
@@ -125,7 +144,8 @@ class Heard(PageRequest):
 class DemonstrationRequest(Heard):
     """``POST /api/demonstration``: a drawn demonstration."""
 
-    points: list[DrawnPoint] = Field(description="the drawing, [x, y, t] in table units and seconds")
+    points: list[DrawnPoint] = Field(max_length=MAX_DRAWN_POINTS,
+                                     description="the drawing, [x, y, t] in table units and seconds")
     object: TablePoint = Field(description="the object's position [x, y]")
 
 
@@ -236,7 +256,8 @@ class Teacher:
         ``drawn.points`` (n, 3) are the drawing's x, y and t; the rest is
         what the person said (:meth:`sound_of`).
         """
-        hand = drawn_hand(drawn.points, self.scenario.noise.step)  # the drawing's problems first: they are seen
+        check_drawn_length(drawn.points, self.scenario.noise.step)  # the drawing's problems first: they are seen
+        hand = drawn_hand(drawn.points, self.scenario.noise.step)
         if not self.ready:
             raise TeachingError("first give the learner its environment sounds (say a few words, or skip)")
         points, obj = np.asarray(drawn.points, dtype=float), np.asarray(drawn.object, dtype=float)
@@ -317,23 +338,38 @@ def decode_base64(text: str | None, what: str) -> bytes:
 
 
 # -- the web page -------------------------------------------------------------
-def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
+#: What :func:`make_app` keeps in its application for :func:`_serve_page` and :func:`start_page` (and a test).
+BROADCAST = web.AppKey("broadcast", object)
+WORKER = web.AppKey("worker", ThreadPoolExecutor)
+LIMITS = web.AppKey("limits", PageLimits)
+REFUSALS = web.AppKey("refusals", RefusalLog)
+CONNECTIONS = web.AppKey("connections", Connections)
+
+
+def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event, limits: PageLimits = PageLimits()):
     """The aiohttp application: the page, its API, the robot's path as server-sent events.
 
     ``port_of()`` is the port the page is served on (for the ``Host`` check).
+    Serve it with :func:`start_page`, which applies the rest of ``limits``.
     """
     worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bus")
     listeners: set[asyncio.Queue] = set()
     page = resources.files("imitlang.services").joinpath("web/teach.html").read_text()
+    refusals = RefusalLog(limits.refusal_log_interval)
+    connections = Connections(limits.max_anonymous, refusals)
+
     @web.middleware
     async def guard(request, handler):
         host = request.headers.get("Host", "")
         if host not in (f"127.0.0.1:{port_of()}", f"localhost:{port_of()}"):
+            refusals.count("refused (403) a Host that is not the page's")
             return web.Response(status=403, text=f"refused: Host {host!r} is not this page's\n")
         given = request.query.get("token") or request.headers.get(TOKEN_HEADER, "")
         if not hmac.compare_digest(given.encode(), token.encode()):
+            refusals.count("refused (403) a request without the token or with a wrong one")
             return web.Response(status=403, text="refused: this page needs the token that 'imitlang teach' "
                                                  "printed in its URL\n")
+        connections.trust(request.protocol)
         response = await handler(request)
         response.headers["Referrer-Policy"] = "no-referrer"
         response.headers["Cache-Control"] = "no-store"
@@ -342,22 +378,34 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
     async def on_bus(fn, *args):
         try:
             return web.json_response(await asyncio.get_running_loop().run_in_executor(worker, fn, *args))
+        except Refusal as exc:
+            return refused(exc)
         except (TeachingError, ProtocolError, ValueError) as exc:
             return web.json_response({"error": str(exc)}, status=400)
         except TimeoutError as exc:
             return web.json_response({"error": f"the learner or the robot did not answer: {exc}"}, status=503)
 
     async def body(request, model: type[PageRequest]) -> PageRequest:
-        try:
-            data = await request.json()
-        except (json.JSONDecodeError, UnicodeDecodeError, ValueError):
-            raise TeachingError("the request is not JSON (a broken upload)") from None
+        """The body as ``model``: its size, time, nesting and list lengths checked before each next step."""
+        data = parse_json(await read_body(request, limits.body_timeout))
         if not isinstance(data, dict):
-            raise TeachingError("the request must be a JSON object")
-        return read_request(model, data)
+            raise Refusal("the request must be a JSON object", reason="refused (400) a body that is not a JSON object")
+        check_lengths(model, data)
+        try:
+            return read_request(model, data)
+        except TeachingError as exc:
+            raise Refusal(str(exc), reason="refused (400) a field missing or of the wrong kind") from None
 
     def refused(exc: TeachingError):
-        return web.json_response({"error": str(exc)}, status=400)
+        """The one-line answer to a request refused before the bus; a body-level refusal closes the connection."""
+        if not isinstance(exc, Refusal):  # a word that cannot be read, say
+            exc = Refusal(str(exc), reason="refused (400) input that cannot be taught")
+        status, reason = exc.status, exc.reason
+        refusals.count(reason)
+        response = web.json_response({"error": str(exc)}, status=status)
+        if status in (408, 413):  # the rest of the body is not read: the connection cannot serve another request
+            response.force_close()
+        return response
 
     async def index(request):
         return web.Response(text=page, content_type="text/html")
@@ -406,6 +454,8 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
                 except asyncio.TimeoutError:
                     await response.write(b": keep-alive\n\n")
                     continue
+                if event is None:  # the page's server shuts down
+                    break
                 await response.write(f"data: {json.dumps(event)}\n\n".encode())
         except (ConnectionResetError, asyncio.CancelledError):
             pass
@@ -437,9 +487,45 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event):
     app.router.add_get("/api/events", events)
     app.router.add_get("/api/session.zip", archive)
     app.router.add_post("/api/finish", end)
-    app["broadcast"] = lambda event: [q.put_nowait(event) for q in list(listeners)]
-    app["worker"] = worker
+    app[BROADCAST] = lambda event: [q.put_nowait(event) for q in list(listeners)]
+    app[WORKER] = worker
+    app[LIMITS], app[REFUSALS], app[CONNECTIONS] = limits, refusals, connections
+
+    async def end_streams(app):
+        """End the event streams at once on shutdown (aiohttp waits for their handlers)."""
+        for queue in list(listeners):
+            queue.put_nowait(None)
+
+    async def write_refusals(app):
+        refusals.close()
+
+    app.on_shutdown.append(end_streams)
+    app.on_cleanup.append(write_refusals)
     return app
+
+
+async def start_page(app: web.Application, sock: socket.socket) -> web.AppRunner:
+    """Serve ``app`` (from :func:`make_app`) on the listening ``sock``, under its :class:`PageLimits`.
+
+    The header timeout is aiohttp's keep-alive timer, which runs from a
+    connection's opening and from each answer, and closes a connection that
+    has not sent a whole request by then; the lingering time bounds the
+    rest of a body left unread; aiohttp's server log goes through the
+    application's :class:`RefusalLog`; each connection is counted by its
+    :class:`Connections`. Stop it with ``runner.cleanup()``.
+    """
+    limits = app[LIMITS]
+    handler_args = {"access_log": None, "keepalive_timeout": limits.header_timeout,
+                    "lingering_time": limits.linger_timeout, "logger": server_logger(app[REFUSALS])}
+    runner = web.AppRunner(app, **handler_args)
+    await runner.setup()
+    try:
+        await PageSite(runner, sock, app[CONNECTIONS], handler_args).start()
+    except BaseException:
+        await runner.cleanup()
+        sock.close()
+        raise
+    return runner
 
 
 def relay(teacher: Teacher, loop: asyncio.AbstractEventLoop, broadcast, finish: asyncio.Event) -> None:
@@ -468,30 +554,25 @@ def relay(teacher: Teacher, loop: asyncio.AbstractEventLoop, broadcast, finish: 
 async def _serve_page(args, teacher: Teacher) -> None:
     finish = asyncio.Event()
     token = secrets.token_urlsafe(24)
-    site_port = {"port": args.port}
-    app = make_app(teacher, token, lambda: site_port["port"], finish)
-    runner = web.AppRunner(app, access_log=None)
-    await runner.setup()
-    try:
-        await web.TCPSite(runner, "127.0.0.1", args.port).start()
-    except OSError as exc:
-        await runner.cleanup()
-        raise ValueError(f"--port {args.port}: {exc.strerror} on 127.0.0.1") from None
-    site_port["port"] = runner.addresses[0][1]
-    url = f"http://127.0.0.1:{site_port['port']}/?token={token}"
+    sock = page_socket(args.port)
+    port = sock.getsockname()[1]
+    app = make_app(teacher, token, lambda: port, finish)
+    loop = asyncio.get_running_loop()
+    loop.set_exception_handler(loop_errors(app[REFUSALS]))  # accept() out of files: a count, not a traceback each
+    runner = await start_page(app, sock)
+    url = f"http://127.0.0.1:{port}/?token={token}"
     print(f"[teacher] the teaching page: {url}", flush=True)
     if args.url_file:  # for a program that starts the page (mode 600: the token is a secret)
         write_private(args.url_file, url + "\n")
-    loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, finish.set)
-    threading.Thread(target=relay, args=(teacher, loop, app["broadcast"], finish), daemon=True).start()
+    threading.Thread(target=relay, args=(teacher, loop, app[BROADCAST], finish), daemon=True).start()
     try:
         await asyncio.wait_for(finish.wait(), args.lifetime)
     except asyncio.TimeoutError:
         log(ROLE, f"lifetime of {args.lifetime} s over; stopping")
     await runner.cleanup()
-    app["worker"].shutdown(wait=True)
+    app[WORKER].shutdown(wait=True)
 
 
 def serve(args) -> int:
