@@ -39,6 +39,8 @@ import secrets
 import signal
 import socket
 import threading
+import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
@@ -63,6 +65,7 @@ from imitlang.io.protocol import (
     SceneMessage,
     SelectionMessage,
     SoundMessage,
+    StatusMessage,
     Utterance,
     decode,
 )
@@ -106,6 +109,10 @@ from .security import write_private
 
 ROLE = "teacher"
 TOKEN_HEADER = "X-Imitlang-Token"
+#: Seconds a request to the learner waits before it is asked again, the pages told what the learner is doing.
+PROGRESS_EVERY = 5.0
+#: Seconds a regrouping may take (beyond the deadline of any request), on a loaded machine.
+LONG_WORK = 600.0
 
 
 # -- what the page sends ----------------------------------------------------------
@@ -210,6 +217,9 @@ class Teacher:
         self.learned: LearnResult | None = None
         self.episode = 0
         self.moving: int | None = None  # the episode the robot runs now
+        self.sent = 0  # demonstrations sent to the learner, held or not: each drawing gets an id of its own
+        #: Tells every open page an event (set by the page's server; progress while the learner works).
+        self.notify: Callable[[dict], None] = lambda event: None
         self._synthesizer = None
 
     # -- what the person says -------------------------------------------------
@@ -263,18 +273,33 @@ class Teacher:
         points, obj = np.asarray(drawn.points, dtype=float), np.asarray(drawn.object, dtype=float)
         sound, word = self.sound_of(drawn)
         n = len(self.session.demonstrations)
-        demo_id = f"demo-{n:03d}"
+        demo_id = f"demo-{self.sent:03d}"  # never the id of a drawing sent before, even one whose request failed
+        self.sent += 1
         message = DemonstrationMessage.from_arrays(demo_id, n, hand, obj, utterance=Utterance.from_sound(sound))
-        self.bus.request(self.bus.keys.demo(demo_id), message, Ack, deadline=self.deadline)
+        self.bus.request(self.bus.keys.demo(demo_id), message, Ack, deadline=self.deadline,
+                         on_miss=self.progress(f"demonstration {n + 1} is sent"))
         self.session.demonstrations.append(TaughtDemonstration(demo_id, hand, points, obj, sound, drawn.said, word))
         log(ROLE, f"demonstration {demo_id}: {len(hand)} samples, {drawn.said}" + (f" ({word})" if word else ""))
         if n + 1 >= 2:
             self.bus.state = "waiting for the grouping"
             ids = [d.id for d in self.session.demonstrations]
             self.learned = self.bus.request(self.bus.keys.learner_learn, LearnRequest(demonstration_ids=ids),
-                                            LearnResult, timeout=300.0, deadline=self.deadline + 300.0)
+                                            LearnResult, timeout=PROGRESS_EVERY, deadline=self.deadline + LONG_WORK,
+                                            on_miss=self.progress(f"{n + 1} demonstrations are regrouped"))
             self.bus.state = "teaching"
         return self.state()
+
+    def progress(self, what: str) -> Callable[[], None]:
+        """What a request that waits does between its tries: tell the pages what the learner is doing."""
+        started = time.monotonic()
+
+        def tell() -> None:
+            state = next((decode(StatusMessage, r.ok.payload.to_bytes()).state
+                          for r in self.bus.session.get(self.bus.keys.status("learner"), timeout=1.0)
+                          if r.ok is not None), "not answering")
+            self.notify({"type": "progress", "text": f"{what}: the learner is {state} "
+                                                     f"({time.monotonic() - started:.0f} s)"})
+        return tell
 
     def reproduce(self, asked: ReproductionRequest) -> dict:
         """A scene for the learner, then the episode for the robot; the path comes as robot states."""
@@ -566,6 +591,7 @@ async def _serve_page(args, teacher: Teacher) -> None:
         write_private(args.url_file, url + "\n")
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, finish.set)
+    teacher.notify = lambda event: loop.call_soon_threadsafe(app[BROADCAST], event)
     threading.Thread(target=relay, args=(teacher, loop, app[BROADCAST], finish), daemon=True).start()
     try:
         await asyncio.wait_for(finish.wait(), args.lifetime)

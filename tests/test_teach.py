@@ -13,7 +13,12 @@ import urllib.request
 import numpy as np
 import pytest
 import soundfile
+from deployment import CpuHogs
 from teach_session import TeachSession
+
+from imitlang.io.protocol import Ack, Keys, LearnResult
+from imitlang.services.teacher import DemonstrationRequest, Teacher
+from imitlang.world.scenario import load_scenario
 
 
 def wav_base64(seconds: float, rate: int = 8000) -> str:
@@ -118,7 +123,8 @@ def test_a_setup_error_of_teach_is_one_line_naming_it_and_nothing_starts(tmp_pat
 
 
 def test_the_persons_own_words_become_the_learners_environment(tmp_path):
-    """Step 1 with one's own voice: a handful of recorded words, then demonstrations said into the microphone."""
+    """Step 1 with one's own voice: a handful of recorded words, then demonstrations said into the microphone,
+    on a loaded machine (the first heard demonstration makes the learner learn its speech prototypes)."""
     from imitlang.speech.sources import SynthesizerSource
 
     rng = np.random.default_rng(3)
@@ -130,22 +136,23 @@ def test_the_persons_own_words_become_the_learners_environment(tmp_path):
         soundfile.write(buffer, sound.wave, sound.sample_rate, format="WAV", subtype="PCM_16")
         return base64.b64encode(buffer.getvalue()).decode()
 
-    session = TeachSession(tmp_path)
-    try:
-        status, answer = session.call("/api/environment", {"sounds": [said("apple"), said("river")]})
-        assert status == 400 and "at least 3 words" in answer["error"]
-        words = ["apple", "river", "flower", "point", "garden", "flower"]
-        status, answer = session.call("/api/environment", {"sounds": [said(w) for w in words]})
-        assert status == 200 and answer == {"environment_sounds": 6, "own_voice": True}, answer
-        for k, (word, centre) in enumerate([("flower", [0.0, 1.5]), ("flower", [0.4, 1.2]), ("point", [-0.3, 1.8])]):
-            status, answer = session.call("/api/demonstration", {"said": "microphone", "wav": said(word), "word": word,
-                                                                 "points": circle(centre), "object": centre})
-            assert status == 200, answer
-        assert len(answer["learned"]["labels"]) == 3
-        assert session.call("/api/finish", {})[0] == 200
-        assert session.finish(120) == 0, session.output()
-    finally:
-        session.close()
+    with CpuHogs(per_core=2, seconds=300):  # two busy processes per core: the long work must time nothing out
+        session = TeachSession(tmp_path)
+        try:
+            status, answer = session.call("/api/environment", {"sounds": [said("apple"), said("river")]})
+            assert status == 400 and "at least 3 words" in answer["error"]
+            words = ["apple", "river", "flower", "point", "garden", "flower"]
+            status, answer = session.call("/api/environment", {"sounds": [said(w) for w in words]})
+            assert status == 200 and answer == {"environment_sounds": 6, "own_voice": True}, answer
+            for word, centre in [("flower", [0.0, 1.5]), ("flower", [0.4, 1.2]), ("point", [-0.3, 1.8])]:
+                status, answer = session.call("/api/demonstration", {
+                    "said": "microphone", "wav": said(word), "word": word, "points": circle(centre), "object": centre})
+                assert status == 200, answer
+            assert len(answer["learned"]["labels"]) == 3
+            assert session.call("/api/finish", {})[0] == 200
+            assert session.finish(120) == 0, session.output()
+        finally:
+            session.close()
     import zipfile
 
     with zipfile.ZipFile(tmp_path / "taught.session.zip") as zf:
@@ -153,3 +160,32 @@ def test_the_persons_own_words_become_the_learners_environment(tmp_path):
         assert sorted(n for n in zf.namelist() if n.startswith("speech/")) == [
             "speech/flower/teacher_nohash_0.wav", "speech/flower/teacher_nohash_1.wav",
             "speech/point/teacher_nohash_2.wav"]
+
+
+class _TimingOutBus:
+    """A stand-in bus for :class:`Teacher`: the first demonstration's request times out, the rest are held."""
+
+    def __init__(self) -> None:
+        self.keys, self.state, self.sent, self.timed_out = Keys("t"), "", [], False
+
+    def request(self, key, message, model, **_):
+        self.sent.append(key)
+        if model is Ack:
+            if not self.timed_out:
+                self.timed_out = True
+                raise TimeoutError(f"no reply on {key} within 60 s (12 tries)")
+            return Ack(ok=True, id=message.id)
+        return LearnResult(n_tasks=1, labels=[0] * len(message.demonstration_ids), certain_fraction=1.0, tasks=[],
+                           steps=1)
+
+
+def test_a_drawing_after_a_timed_out_one_gets_an_id_of_its_own():
+    teacher = Teacher(_TimingOutBus(), load_scenario("paper2010"), "default", 0)
+    teacher.ready = True
+    drawn = DemonstrationRequest(said="nothing", points=circle([0.0, 1.5]), object=[0.0, 1.5])
+    with pytest.raises(TimeoutError):
+        teacher.demonstrate(drawn)
+    teacher.demonstrate(drawn)
+    state = teacher.demonstrate(drawn)
+    assert [d["id"] for d in state["demonstrations"]] == ["demo-001", "demo-002"]
+    assert teacher.bus.sent[:3] == [teacher.bus.keys.demo(f"demo-00{i}") for i in range(3)]
