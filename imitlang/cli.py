@@ -93,9 +93,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from imitlang.evaluation import sweep as sweeps
     from imitlang.learning.multitask_learner import learner_config
+    from imitlang.world.random_scenario import MAX_TASKS
 
     for variant in args.variant:
         learner_config(variant)  # an unknown variant is refused before anything runs
+    if not all(1 <= n <= MAX_TASKS for n in args.tasks):
+        raise ValueError(f"--tasks: a task set has 1 to {MAX_TASKS} tasks, not {max(args.tasks)}")
     runs = sweeps.grid(args.tasks, args.demos_per_task, args.noise, args.seeds, args.variant, args.speech,
                        args.method, args.scenes_per_task)
     print(f"{len(runs)} runs into {args.out}/runs.csv"

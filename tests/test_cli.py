@@ -112,6 +112,9 @@ REFUSED = [
     (["teach", "--url-file", "nowhere/url"], "--url-file"),
     (["evaluate", "--json", "."], "--json"),
     (["learner", "--run", "r", "--data-dir", "/etc/passwd"], "--data-dir"),
+    (["evaluate", "--seeds", "0-99999999999999999999"], "--seeds"),
+    (["scenario", "random", "--tasks", "1000000"], "--tasks"),
+    (["sweep", "--out", "o", "--tasks", "3,500"], "--tasks"),
 ]
 
 #: Where each command really runs: a test here, or the one elsewhere that runs it (not repeated here).

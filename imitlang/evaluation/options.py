@@ -22,6 +22,10 @@ __all__ = ["parse_seeds", "parse_floats", "non_negative_int", "positive_int", "n
 GROUPING_METHODS = ("grouping", "dynamics", "self-tuning", "kmedoids", "spectral", "single")
 
 
+#: Most seeds (or counts) one list may name: a sweep of more would run for weeks.
+MAX_SEEDS = 100_000
+
+
 def parse_seeds(text: str) -> list[int]:
     """``"0-19"``, ``"3"`` or ``"0,4,7-9"`` to a list of seeds (a minus sign only makes a range, so
     every seed is >= 0)."""
@@ -31,13 +35,14 @@ def parse_seeds(text: str) -> list[int]:
             part = part.strip()
             if "-" in part:
                 lo, hi = (int(v) for v in part.split("-", 1))
-                if hi < lo:
+                if hi < lo or hi - lo >= MAX_SEEDS - len(seeds):
                     raise ValueError
                 seeds.extend(range(lo, hi + 1))
             else:
                 seeds.append(int(part))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"seeds must look like 0-19, 5 or 0,3,7-9; got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"seeds must look like 0-19, 5 or 0,3,7-9, at most {MAX_SEEDS:,} of them; "
+                                         f"got {text!r}") from None
     return seeds
 
 
@@ -172,3 +177,6 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--prototype-speakers", default=None,
                         help="comma-separated speakers of --speech-dir used only for the speech prototypes; "
                              "utterances come from the other speakers")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="make every synthesized sound anew: neither read nor write the cache of sounds "
+                             "($IMITLANG_CACHE_DIR/sounds, or the user's cache folder)")

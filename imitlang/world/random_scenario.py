@@ -38,7 +38,7 @@ from .scenario import DemonstratorNoise, Region, Scenario, SpeechSpec, TaskSpec
 from .shapes import SHAPES, shape_scale
 from .vocabulary import random_words
 
-__all__ = ["TABLE", "HAND_START", "COMMON_OBJECT_REGION", "random_scenario", "problems"]
+__all__ = ["TABLE", "HAND_START", "COMMON_OBJECT_REGION", "MAX_TASKS", "random_scenario", "problems"]
 
 #: The table: x from -2.4 to 2.4, y from -1.6 to 2.4.
 TABLE = Region(x=(-2.4, 2.4), y=(-1.6, 2.4))
@@ -52,6 +52,9 @@ SIZES = {"circle": (0.3, 0.7), "square": (0.6, 1.4), "triangle": (0.8, 1.6), "pe
          "figure_eight": (0.55, 1.0)}
 #: Chance of each trigger kind, and of an open stroke.
 TRIGGER_KINDS = {"word": 0.5, "object": 0.3, "hand": 0.2}
+#: Most tasks of a set: the drawing of motor primitives unlike all the others slows as the square of the count, and
+#: the table holds only so many regions; a set far beyond what a learner is checked on is refused, not drawn.
+MAX_TASKS = 100
 OPEN_CHANCE = 0.25
 OBJECT_BOX = (0.75, 0.75)
 HAND_BOX = (0.5, 0.25)
@@ -172,8 +175,8 @@ def random_scenario(
     scenario : Scenario
         With no :func:`problems`.
     """
-    if n_tasks < 1:
-        raise ValueError(f"a task set needs at least one task, got {n_tasks}")
+    if not 1 <= n_tasks <= MAX_TASKS:
+        raise ValueError(f"a task set has 1 to {MAX_TASKS} tasks, not {n_tasks} (--tasks)")
     names, chances = list(TRIGGER_KINDS), np.array(list(TRIGGER_KINDS.values()))
     kinds = [names[int(rng.choice(len(names), p=chances))] for _ in range(n_tasks)]
     if kinds.count("word") == 1:  # one word task alone: a second one, or (a single task) none
@@ -194,7 +197,8 @@ def random_scenario(
             if not any(_same_primitive(task, other) for other in tasks):
                 break
         else:
-            raise RuntimeError(f"no motor primitive unlike the {len(tasks)} others found for task {i}")
+            raise ValueError(f"no motor primitive unlike the {len(tasks)} others found for task {i}: fewer tasks "
+                             "(--tasks)")
         taken_objects += [object_region] if kind == "object" else []
         taken_hands += [hand_start] if kind == "hand" else []
         tasks.append(task)
