@@ -97,6 +97,8 @@ def _experiment_argv(args) -> list[str]:
             argv += ["--" + option.replace("_", "-"), str(value)]
     if getattr(args, "incremental", False):
         argv.append("--incremental")
+    if getattr(args, "no_cache", False):
+        argv.append("--no-cache")
     return argv
 
 

@@ -53,6 +53,7 @@ def make_hearing(
     prototype_speakers: list[str] | None = None,
     speakers: list[str] | None = None,
     printed: bool = False,
+    cache: bool = True,
 ) -> Hearing:
     """The hearing of an experiment.
 
@@ -73,6 +74,9 @@ def make_hearing(
     printed : bool
         Hear as section II-A prints it (:class:`~imitlang.speech.prototypes.PrintedSpeechEncoder`,
         the ``paper`` variant) rather than with the default's encoder.
+    cache : bool
+        Keep the synthesizer's voices in the cache of sounds and read them back
+        (:mod:`imitlang.speech.synth_cache`; ``--no-cache``: False). The sounds are the same either way.
 
     Raises
     ------
@@ -101,7 +105,7 @@ def make_hearing(
                 f"the words there are {sorted(source.words())}"
             )
     else:
-        source = make_source("synthesizer")
+        source = make_source("synthesizer", cache=cache)
     return AudioHearing(source, scenario.trigger_words, spec.environment_sounds, spec.prototypes, printed)
 
 
@@ -128,5 +132,5 @@ def experiment_setup(args: argparse.Namespace, seed: int | None = None):
     elif args.trigger_words:
         scenario = scenario.with_trigger_words(split_list(args.trigger_words))
     hearing = make_hearing(scenario, args.speech, args.speech_dir, split_list(args.prototype_speakers), speakers,
-                           printed=config.hearing == "printed")
+                           printed=config.hearing == "printed", cache=not getattr(args, "no_cache", False))
     return scenario, config, hearing

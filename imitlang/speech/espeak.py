@@ -21,12 +21,22 @@ text and settings then gives the same samples, bit for bit, in any process
 and whatever came before, at the cost of a fork per call.
 Where ``os.fork`` is unavailable (Windows) synthesis runs in-process and is
 not bit-reproducible (:data:`DETERMINISTIC` is then False).
+
+Many at once. Since every child starts from the same state, several can run
+side by side: :func:`synthesize_many` keeps up to one child per core at work
+and gives, in order, what :func:`synthesize` would give for each request.
+:func:`engine_info` names what the samples depend on besides the request
+(the espeak-ng and wheel versions, the sample rate), for the cache of
+:mod:`imitlang.speech.synth_cache`.
 """
 
 import ctypes
 import os
+import selectors
 import struct
 import threading
+from importlib import metadata
+from typing import NamedTuple
 
 import espeakng_loader
 import numpy as np
@@ -53,6 +63,25 @@ _LIBC = ctypes.CDLL(None) if DETERMINISTIC else None
 _UNKNOWN_VOICE = 1
 _SYNTH_FAILED = 2
 _HEADER = struct.Struct("<ii")  # status, espeak error code
+
+
+class Request(NamedTuple):
+    """One utterance to synthesize: the arguments of :func:`synthesize`.
+
+    Attributes
+    ----------
+    text : str
+    voice : str
+    rate : int
+    pitch : int
+    pitch_range : int
+    """
+
+    text: str
+    voice: str = "en+m3"
+    rate: int = 160
+    pitch: int = 50
+    pitch_range: int = 50
 
 
 def _engine():
@@ -117,15 +146,93 @@ def synthesize(text, voice="en+m3", rate=160, pitch=50, pitch_range=50):
     RuntimeError
         If espeak-ng fails.
     """
-    if not text or not text.strip():
-        raise ValueError("cannot synthesize an empty text")
-    args = (text.encode("utf-8") + b"\0", voice.encode(), int(rate), int(pitch), int(pitch_range))
+    args = _arguments(Request(text, voice, rate, pitch, pitch_range))
     with _lock:
         lib, sample_rate = _engine()
         if DETERMINISTIC:
-            status, err, samples = _synth_forked(lib, *args)
+            outcome = _synth_forked(lib, *args)
         else:  # pragma: no cover - non-POSIX
-            status, err, samples = _synth_here(lib, *args)
+            outcome = _synth_here(lib, *args)
+    return _wave(outcome, voice, sample_rate)
+
+
+def synthesize_many(requests, processes=None):
+    """Speak several texts, up to ``processes`` at once: what :func:`synthesize` gives for each, in order.
+
+    Each request is synthesized in a child forked from the state right after
+    initialisation, as :func:`synthesize` does, so the samples are the same,
+    bit for bit, whatever the number of processes and the order they finish in.
+    Where ``os.fork`` is unavailable they are made one after the other.
+
+    Parameters
+    ----------
+    requests : sequence of Request or of tuples (text, voice, rate, pitch, pitch_range)
+    processes : int, optional
+        Children at work at once (default ``os.cpu_count()``).
+
+    Returns
+    -------
+    results : list of (wave, sample_rate)
+        As :func:`synthesize` returns them, one per request.
+
+    Raises
+    ------
+    ValueError
+        For an empty text (before anything is synthesized) or an unknown voice.
+    RuntimeError
+        If espeak-ng fails.
+    """
+    requests = [Request(*r) for r in requests]
+    jobs = [_arguments(r) for r in requests]
+    if not jobs:
+        return []
+    processes = max(1, int(processes or os.cpu_count() or 1))
+    with _lock:
+        lib, sample_rate = _engine()
+        if DETERMINISTIC:
+            outcomes = _synth_forked_many(lib, jobs, processes)
+        else:  # pragma: no cover - non-POSIX
+            outcomes = [_synth_here(lib, *args) for args in jobs]
+    return [_wave(outcome, r.voice, sample_rate) for outcome, r in zip(outcomes, requests)]
+
+
+def engine_info():
+    """What the samples depend on besides the request, JSON-able (a key of the cache of sounds).
+
+    Returns
+    -------
+    info : dict
+        ``engine`` ("espeak-ng"), ``version`` (espeak-ng's own, ``espeak_Info``),
+        ``loader`` (the ``espeakng-loader`` wheel's version, which fixes the library
+        and its data), ``sample_rate`` (Hz) and ``deterministic`` (:data:`DETERMINISTIC`).
+    """
+    with _lock:
+        lib, sample_rate = _engine()
+        if "info" not in _state:
+            lib.espeak_Info.argtypes = [ctypes.c_void_p]
+            lib.espeak_Info.restype = ctypes.c_char_p
+            version = lib.espeak_Info(None)
+            try:
+                loader = metadata.version("espeakng-loader")
+            except metadata.PackageNotFoundError:  # pragma: no cover - run from a source tree
+                loader = getattr(espeakng_loader, "__version__", "unknown")
+            _state["info"] = {"engine": "espeak-ng", "version": (version or b"").decode(errors="replace"),
+                              "loader": loader, "sample_rate": int(sample_rate), "deterministic": DETERMINISTIC}
+    return dict(_state["info"])
+
+
+def _arguments(request):
+    """The C arguments of a request, checked: (text, voice, rate, pitch, pitch_range)."""
+    text = request.text
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError("cannot synthesize an empty text")
+    return (text.encode("utf-8") + b"\0", str(request.voice).encode(), int(request.rate), int(request.pitch),
+            int(request.pitch_range))
+
+
+def _wave(outcome, voice, sample_rate):
+    """(wave, sample_rate) of a synthesis outcome (status, espeak error, int16 samples), or its error raised."""
+    status, err, samples = outcome
     if status == _UNKNOWN_VOICE:
         raise ValueError(f"espeak-ng does not know the voice {voice!r}")
     if status != 0:
@@ -151,6 +258,52 @@ def _synth_here(lib, data, voice, rate, pitch, pitch_range):
 
 def _synth_forked(lib, *args):
     """Synthesize in a forked child, from the state right after initialisation."""
+    r, pid = _fork_child(lib, args)
+    parts = []
+    try:
+        while True:
+            block = os.read(r, 1 << 16)
+            if not block:
+                break
+            parts.append(block)
+    finally:
+        os.close(r)
+        _, wait_status = os.waitpid(pid, 0)
+    return _outcome(b"".join(parts), wait_status)
+
+
+def _synth_forked_many(lib, jobs, processes):
+    """Synthesize each job in a forked child, up to ``processes`` children at once; outcomes in the jobs' order."""
+    outcomes = [None] * len(jobs)
+    waiting = list(range(len(jobs)))[::-1]
+    running = {}  # read end of the pipe -> (job index, pid, blocks read)
+    with selectors.DefaultSelector() as selector:
+        try:
+            while waiting or running:
+                while waiting and len(running) < processes:
+                    i = waiting.pop()
+                    r, pid = _fork_child(lib, jobs[i])
+                    running[r] = (i, pid, [])
+                    selector.register(r, selectors.EVENT_READ)
+                for key, _ in selector.select():
+                    block = os.read(key.fd, 1 << 16)
+                    if block:
+                        running[key.fd][2].append(block)
+                        continue
+                    selector.unregister(key.fd)
+                    os.close(key.fd)
+                    i, pid, parts = running.pop(key.fd)
+                    _, wait_status = os.waitpid(pid, 0)
+                    outcomes[i] = _outcome(b"".join(parts), wait_status)
+        finally:  # an error or an interrupt: no child left behind
+            for r, (_, pid, _) in running.items():
+                os.close(r)
+                os.waitpid(pid, 0)
+    return outcomes
+
+
+def _fork_child(lib, args):
+    """Fork a child that synthesizes ``args`` and writes header + samples to a pipe; (read end, pid)."""
     r, w = os.pipe()
     try:
         pid = os.fork()
@@ -178,17 +331,11 @@ def _synth_forked(lib, *args):
         finally:
             os._exit(code)
     os.close(w)
-    parts = []
-    try:
-        while True:
-            block = os.read(r, 1 << 16)
-            if not block:
-                break
-            parts.append(block)
-    finally:
-        os.close(r)
-        _, wait_status = os.waitpid(pid, 0)
-    payload = b"".join(parts)
+    return r, pid
+
+
+def _outcome(payload, wait_status):
+    """(status, espeak error, int16 samples) from what a child wrote and how it exited."""
     if os.waitstatus_to_exitcode(wait_status) != 0 or len(payload) < _HEADER.size:
         raise RuntimeError("espeak-ng synthesis child process failed")
     status, err = _HEADER.unpack_from(payload)

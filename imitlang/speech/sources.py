@@ -22,7 +22,8 @@ utterances (14/14/13), 6 other words and 3 silences.
 :class:`WavDirectorySource` never hands out one recording twice (environment
 and utterances alike), so the environment and the later utterances are
 disjoint; :class:`SynthesizerSource` makes every utterance anew with a random
-voice, rate, pitch, gain, room noise and reverberation.
+voice, rate, pitch, gain, room noise and reverberation (the dry voice read from
+the cache of sounds, :mod:`imitlang.speech.synth_cache`, when it was made before).
 """
 
 import csv
@@ -36,6 +37,7 @@ import soundfile
 from . import espeak
 from .espeak import synthesize
 from .sound import Sound, make_silence, room_noise
+from .synth_cache import make_cache
 
 __all__ = ["Sound", "SpeechSource", "WavDirectorySource", "SynthesizerSource", "make_source",
            "ORDINARY_WORDS", "TRIGGER_FRACTION", "SILENCE_FRACTION"]
@@ -472,6 +474,10 @@ class SynthesizerSource(SpeechSource):
         Wet level of the reverberation (0 = dry).
     other_words : sequence of str
         The "ordinary" words (default :data:`ORDINARY_WORDS`).
+    cache : bool, str, Path or SoundCache
+        Where the synthesized voices are kept (:mod:`imitlang.speech.synth_cache`):
+        True (the default) the user's cache folder, False none (every voice
+        made anew), or a folder or a cache. The sounds are the same either way.
     """
 
     encoder_options = {"energy_weight": 0.5}
@@ -481,7 +487,7 @@ class SynthesizerSource(SpeechSource):
     def __init__(self, words=(), voices=DEFAULT_VOICES, rate_range=(130, 200),
                  pitch_range=(30, 70), intonation_range=(30, 70), gain_db_range=(-6.0, 0.0),
                  noise_dbfs_range=(-60.0, -48.0), pause_range=(0.05, 0.25),
-                 reverb_range=(0.0, 0.25), other_words=ORDINARY_WORDS):
+                 reverb_range=(0.0, 0.25), other_words=ORDINARY_WORDS, cache=True):
         self.extra_words = [str(w) for w in words]
         for w in self.extra_words:
             if not w.strip():
@@ -499,6 +505,7 @@ class SynthesizerSource(SpeechSource):
         self.ordinary_words = list(other_words)
         self.sample_rate = 22050
         self.n_utterances = 0
+        self.cache = make_cache(cache)
 
     def words(self):
         return sorted(set(self.extra_words) | set(self.ordinary_words))
@@ -536,7 +543,8 @@ class SynthesizerSource(SpeechSource):
             "pause_after_s": round(float(rng.uniform(*self.pause_range)), 4),
             "reverb": round(float(rng.uniform(*self.reverb_range)), 4),
         }
-        dry, sr = synthesize(word, voice, settings["rate"], settings["pitch"], settings["intonation"])
+        speak = synthesize if self.cache is None else self.cache.synthesize
+        dry, sr = speak(word, voice, settings["rate"], settings["pitch"], settings["intonation"])
         self.sample_rate = sr
         dry = dry * 10.0 ** (settings["gain_db"] / 20.0)
         if settings["reverb"] > 0:
