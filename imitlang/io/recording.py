@@ -39,6 +39,10 @@ __all__ = ["APP_ID", "Recorder", "blueprint", "episode_timeline", "palette", "sa
 
 APP_ID = "imitlang"
 PATH_EVERY = 4  # the growing hand path is re-logged every this many ticks
+#: Ticks of an entity kept before they are sent in one batch (``send_columns``): a log call per tick per entity
+#: costs more than the tick itself, and a live viewer still sees the robot move a fraction of a second behind.
+TICKS_PER_BATCH = 25
+_NEIGHBOURS, _DIRECTION, _HAND, _PATH = (0.012, (255, 140, 0)), (220, 30, 30), (0.03, (20, 160, 20)), (20, 160, 20)
 
 _TAB20 = np.array([
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
@@ -132,6 +136,7 @@ class Recorder:
         self.enabled = path is not None or viewer is not None
         self._framings: list = []
         self._n_strips: dict[str, int] = {}
+        self._ticks: dict[str, _TickRows] = {}  # per entity: the ticks not sent yet
         if not self.enabled:
             return
         self.rec = rr.RecordingStream(APP_ID, recording_id=run_id)
@@ -155,6 +160,35 @@ class Recorder:
         self.rec.set_time("episode", sequence=int(episode))
         self.rec.set_time("tick", sequence=int(tick))
         self.rec.set_time(episode_timeline(episode), sequence=int(tick))
+
+    def _tick_row(self, entity: str, episode: int, tick: int, step: int, row) -> None:
+        """Keep one tick of ``entity``; send its rows when the episode changes or :data:`TICKS_PER_BATCH` are kept."""
+        rows = self._ticks.get(entity)
+        if rows is not None and rows.episode != episode:
+            self._send_ticks(entity)
+            rows = None
+        if rows is None:
+            rows = self._ticks[entity] = _TickRows(episode)
+        rows.steps.append(int(step))
+        rows.ticks.append(int(tick))
+        rows.rows.append(row)
+        if len(rows.rows) >= TICKS_PER_BATCH:
+            self._send_ticks(entity)
+
+    def _send_ticks(self, entity: str) -> None:
+        """Send the kept ticks of ``entity`` in one ``send_columns``, on the same timelines as a log per tick."""
+        rows = self._ticks.pop(entity, None)
+        if rows is None or not rows.rows:
+            return
+        indexes = [rr.TimeColumn("reproduction_tick", sequence=rows.steps),
+                   rr.TimeColumn("episode", sequence=[rows.episode] * len(rows.steps)),
+                   rr.TimeColumn("tick", sequence=rows.ticks),
+                   rr.TimeColumn(episode_timeline(rows.episode), sequence=rows.ticks)]
+        self.rec.send_columns(entity, indexes=indexes, columns=_tick_columns(entity, rows.rows))
+
+    def _send_all_ticks(self) -> None:
+        for entity in list(self._ticks):
+            self._send_ticks(entity)
 
     # -- demonstrations and grouping (learner) --------------------------
     def demonstrations(self, demos, framings, entity: str = "grouping") -> None:
@@ -258,27 +292,27 @@ class Recorder:
         """
         if not self.enabled:
             return
-        self._episode_time(step, episode, tick)
-        self.rec.log("reproduction/neighbours", rr.Points2D(neighbours, radii=0.012, colors=(255, 140, 0)))
-        self.rec.log("reproduction/direction",
-                     rr.Arrows2D(origins=[hand], vectors=[np.asarray(direction) * max(10 * amplitude, 0.1)],
-                                 colors=(220, 30, 30)))
+        self._tick_row("reproduction/neighbours", episode, tick, step, np.array(neighbours, dtype=np.float32))
+        self._tick_row("reproduction/direction", episode, tick, step,
+                       (np.array(hand, dtype=np.float32),
+                        np.asarray(direction, dtype=np.float32) * max(10 * amplitude, 0.1)))
 
     def robot_tick(self, episode: int, tick: int, step: int, path: np.ndarray, object_position) -> None:
         """The robot after a tick; ``path`` has shape (tick + 1, 2)."""
         if not self.enabled:
             return
-        self._episode_time(step, episode, tick)
         if tick == 0:
+            self._episode_time(step, episode, tick)
             self.rec.log("reproduction/object", rr.Points2D([object_position], radii=0.05, colors=(40, 40, 200)))
-        self.rec.log("reproduction/hand", rr.Points2D([path[-1]], radii=0.03, colors=(20, 160, 20)))
+        self._tick_row("reproduction/hand", episode, tick, step, np.array(path[-1], dtype=np.float32))
         if tick % PATH_EVERY == 0:
-            self.rec.log("reproduction/path", rr.LineStrips2D([path], colors=(20, 160, 20)))
+            self._tick_row("reproduction/path", episode, tick, step, np.array(path, dtype=np.float32))
 
     def episode_end(self, episode: int, tick: int, step: int, path: np.ndarray) -> None:
         """The whole path of an episode, shape (ticks + 1, 2)."""
         if not self.enabled:
             return
+        self._send_all_ticks()
         self._episode_time(step, episode, tick)
         self.rec.log("reproduction/path", rr.LineStrips2D([path], colors=(20, 160, 20)))
         self.rec.log(f"episodes/ep_{episode:03d}/path", rr.LineStrips2D([path], colors=(20, 160, 20)))
@@ -332,11 +366,42 @@ class Recorder:
                                   columns=rr.Scalars.columns(scalars=wave))
 
     def close(self) -> None:
-        """Flush and close the file."""
+        """Send what is kept, flush and close the file."""
         if self.enabled:
+            self._send_all_ticks()
             self.rec.flush()
             self.rec.disconnect()
             self.enabled = False
+
+
+@dataclass
+class _TickRows:
+    """Ticks of one entity in one episode, not sent yet: the reproduction timeline, the tick, the data."""
+
+    episode: int
+    steps: list = field(default_factory=list)
+    ticks: list = field(default_factory=list)
+    rows: list = field(default_factory=list)
+
+
+def _tick_columns(entity: str, rows: list) -> list:
+    """The component columns of ``rows`` of one of the per-tick entities, one row per tick."""
+    def repeat(value, n):
+        return np.tile(np.asarray(value), (n, 1)) if np.ndim(value) else np.full(n, value, dtype=np.float32)
+
+    if entity == "reproduction/neighbours":
+        points = np.concatenate(rows)
+        radius, colour = _NEIGHBOURS
+        return rr.Points2D.columns(positions=points, radii=repeat(radius, len(points)),
+                                   colors=repeat(colour, len(points))).partition([len(r) for r in rows])
+    if entity == "reproduction/direction":
+        return rr.Arrows2D.columns(origins=np.array([o for o, _ in rows]), vectors=np.array([v for _, v in rows]),
+                                   colors=repeat(_DIRECTION, len(rows)))
+    if entity == "reproduction/hand":
+        radius, colour = _HAND
+        return rr.Points2D.columns(positions=np.array(rows), radii=repeat(radius, len(rows)),
+                                   colors=repeat(colour, len(rows)))
+    return rr.LineStrips2D.columns(strips=rows, colors=repeat(_PATH, len(rows)))
 
 
 # --------------------------------------------------------------------- reading a run back
