@@ -43,6 +43,8 @@ def nearest_neighbours(tree: cKDTree, queries: np.ndarray, k: int = 1) -> np.nda
     if k < 1:
         raise ValueError(f"k must be at least 1, got {k}")
     wide = min(k + 1, tree.n)  # one more than asked: is the k-th tied with the next?
+    if single:
+        return _nearest_of_one(tree, q[0], k, wide)
     distance, index = tree.query(q, k=wide)
     distance, index = distance.reshape(len(q), wide), index.reshape(len(q), wide)
     if k == 1 and wide == 2:  # the common case, without sorting: the tree's nearest unless it ties the next
@@ -58,6 +60,18 @@ def nearest_neighbours(tree: cKDTree, queries: np.ndarray, k: int = 1) -> np.nda
             index[row, :k] = _with_every_tie(tree, q[row], distance[row, k - 1], k)
     chosen = index[:, :k]
     return chosen[0] if single else chosen
+
+
+def _nearest_of_one(tree: cKDTree, query: np.ndarray, k: int, wide: int) -> np.ndarray:
+    """:func:`nearest_neighbours` of a single query, shape (k,): the same rule on 1-D arrays (a control step's
+    query, where the 2-D bookkeeping costs more than the tree)."""
+    distance, index = tree.query(query, k=wide)
+    distance, index = np.atleast_1d(distance), np.atleast_1d(index)
+    order = np.lexsort((index, distance))
+    distance, index = distance[order], index[order]
+    if wide > k and distance[k - 1] == distance[k]:
+        index[:k] = _with_every_tie(tree, query, distance[k - 1], k)
+    return index[:k]
 
 
 def _with_every_tie(tree: cKDTree, query: np.ndarray, radius: float, k: int) -> np.ndarray:
