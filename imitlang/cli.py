@@ -248,7 +248,7 @@ def cmd_scenario_list(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from imitlang.evaluation.bench import run_bench
 
-    run_bench(repeat=args.repeat, quick=args.quick, json_path=args.json, plot_path=args.plot)
+    run_bench(repeat=args.repeat, quick=args.quick, json_path=args.json, plot_path=args.plot, tiny=args.tiny)
     return 0
 
 
@@ -329,6 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="time the grouping, ILO-GMR, the local fits, DTW and speech against the peers")
     bench.add_argument("--repeat", type=positive_int, default=20, help="repetitions of each timing (default 20)")
     bench.add_argument("--quick", action="store_true", help="grouping up to 400 demonstrations, no imitlang run")
+    bench.add_argument("--tiny", action="store_true",
+                       help="every number with the least work, for a test of the bench (its numbers mean nothing)")
     bench.add_argument("--json", type=output_file, default=None, help="write the numbers here")
     bench.add_argument("--plot", type=output_file, default=None,
                        help="write the log-log plot of grouping time here (PNG)")

@@ -149,7 +149,8 @@ def run(args, bus: Service, recorder: Recorder, finished: list[RunEpisodeRecord]
     observer = RunObserver(bus, recorder, hearing, finished)
     record = run_seed(scenario, args.seed, config, hearing, observer, incremental=bool(args.incremental),
                       roles=(learner, robot))
-    return RunRecord(**{**dict(record), "episodes": observer.finished}, status="complete",
+    moments = {**learner.moments, "write_out": time.time()}
+    return RunRecord(**{**dict(record), "episodes": observer.finished}, status="complete", moments=moments,
                      episodes_redone=sum(e.attempts > 1 for e in observer.finished),
                      speech_source=hearing.description(), labels=observer.labels, truth=observer.truth,
                      run_id=keys.run_id, scenario=scenario.name, variant=config.name, processes=procs)

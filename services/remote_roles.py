@@ -188,6 +188,8 @@ class RemoteLearner:
         self.lives: dict[str, int] = {}
         self._lesson: tuple[ExperimentSetup, list[SoundMessage], list[DemonstrationMessage]] | None = None
         self._learned: LearnResult | None = None
+        #: When (Unix time) the teaching began and the grouping was asked for and received, for the results.
+        self.moments: dict[str, float] = {}
 
     def learn(self, lesson: Lesson) -> FoundTasks:
         """Announce the lesson, send what the learner does not hold, have it group; again after each restart."""
@@ -203,6 +205,7 @@ class RemoteLearner:
     def _teach(self, setup: ExperimentSetup, sounds: list[SoundMessage],
                demos: list[DemonstrationMessage]) -> LearnResult:
         bus, watch, keys, deadline = self.bus, self.watch, self.bus.keys, self.deadline
+        self.moments.setdefault("teaching", time.time())
         for _ in range(self.passes):
             lives = watch.lives().get("learner", 0)
             try:
@@ -225,9 +228,12 @@ class RemoteLearner:
                 if watch.lives().get("learner", 0) != lives:
                     continue  # it restarted meanwhile: ask again what it holds
                 bus.state = "waiting for the grouping"
-                return bus.request(keys.learner_learn, LearnRequest(demonstration_ids=[d.id for d in demos]),
-                                   LearnResult, timeout=self.learn_timeout, deadline=deadline + self.learn_timeout,
-                                   on_miss=watch.pump)
+                self.moments.setdefault("grouping", time.time())
+                result = bus.request(keys.learner_learn, LearnRequest(demonstration_ids=[d.id for d in demos]),
+                                     LearnResult, timeout=self.learn_timeout, deadline=deadline + self.learn_timeout,
+                                     on_miss=watch.pump)
+                self.moments.setdefault("reproduction", time.time())
+                return result
             except ProtocolError as exc:
                 watch.pump()
                 if "before learner/setup" not in str(exc) and watch.lives().get("learner", 0) == lives:

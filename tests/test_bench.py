@@ -11,7 +11,8 @@ from deployment import ENV, ROOT
 KEYS = {"grouping_paper2010_ms", "grouping_scaling", "grouping_exponent", "ilogmr_tick_ms", "local_fit_ms",
         "local_fit_vs_gmr_speedup", "local_fit_vs_gmr_error_ratio", "dtw_pair_ms", "dtw_vs_dtaidistance_ratio",
         "speech_encode_ms", "evaluate_seed_s", "run_seed0_s", "incremental_add_ms", "grouping_ms", "pairs_add_ms",
-        "pairs_scratch_ms", "pairs_add_vs_scratch", "grouping_exponents", "pairs_exponents"}
+        "pairs_scratch_ms", "pairs_add_vs_scratch", "grouping_exponents", "pairs_exponents", "evaluate_seed_cold_s",
+        "run_seed0_phases_s"}
 
 
 @pytest.mark.slow
@@ -25,26 +26,27 @@ def test_local_data_sets_leave_the_demonstration_out():
         assert not np.any(np.all(np.isclose(samples, np.concatenate([query, truth])), axis=1))
 
 
-@pytest.mark.slow
-def test_quick_bench_writes_every_number_and_the_plot(tmp_path):
+def test_tiny_bench_writes_every_number_and_the_plot(tmp_path):
+    """The bench's keys, its table and its plot (``--tiny``: the least work; its numbers are not checked)."""
     out, png = tmp_path / "bench.json", tmp_path / "scaling.png"
-    done = subprocess.run([sys.executable, "-m", "imitlang", "bench", "--quick", "--json", str(out),
+    done = subprocess.run([sys.executable, "-m", "imitlang", "bench", "--tiny", "--json", str(out),
                            "--plot", str(png)], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads(out.read_text())
     assert KEYS <= set(results)
     rows = results["grouping_scaling"]
-    assert [(r["set"], r["demos"]) for r in rows] == [("paper2010", 20), ("paper2010", 100), ("paper2010", 400),
-                                                     ("random12", 24), ("random12", 96), ("random12", 396)]
+    assert [(r["set"], r["demos"]) for r in rows] == [("paper2010", 20), ("paper2010", 60), ("paper2010", 130),
+                                                     ("random12", 24), ("random12", 60), ("random12", 132)]
     for r in rows:  # every pair up to 100 demonstrations, a sparse graph above, in less memory than the matrix
         everyone = r["demos"] * (r["demos"] - 1) // 2
-        assert r["pairs"] == everyone if r["demos"] <= 100 else r["pairs"] < everyone / 5, r
+        assert r["pairs"] == everyone if r["demos"] <= 100 else r["pairs"] < everyone, r
         assert r["memory_bytes"] < r["dense_memory_bytes"] or r["demos"] <= 100, r
         assert (r["ms"] is None) == (r["ari"] is None) != (r["predicted_s"] is None), r
     assert all(r["ari"] == 1.0 for r in rows if r["set"] == "paper2010" and r["ari"] is not None)
-    assert sum(r["ari"] is not None for r in rows) >= 4  # the whole grouping runs at 20 and 100 demonstrations at least
-    for key in KEYS - {"grouping_scaling", "run_seed0_s", "grouping_exponents", "pairs_exponents"}:
+    for key in KEYS - {"grouping_scaling", "run_seed0_s", "run_seed0_phases_s", "grouping_exponents",
+                       "pairs_exponents"}:
         assert results[key] > 0, key
+    assert results["run_seed0_s"] is None and results["run_seed0_phases_s"] is None  # not run by --tiny
     assert set(results["pairs_exponents"]) == {"paper2010", "random12"}
-    assert "dtaidistance" in done.stdout and "gmr" in done.stdout
+    assert "dtaidistance" in done.stdout and "gmr" in done.stdout and "its sounds cached" in done.stdout
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -121,7 +121,7 @@ REFUSED = [
 RUNS = {
     "evaluate": "test_cli.py::test_evaluate_a_small_scenario_end_to_end",
     "sweep": "test_sweep.py::test_a_sweep_writes_rows_plots_and_resumes",
-    "bench": "test_bench.py::test_quick_bench_writes_every_number_and_the_plot",
+    "bench": "test_bench.py::test_tiny_bench_writes_every_number_and_the_plot",
     "speech-eval": "test_speech_sources.py::test_speech_eval_reports_identification",
     "group": "test_recorded.py::test_group_writes_its_json_and_its_recording",
     "inspect": "test_report.py::test_inspect_prints_and_writes_the_summary_and_names_a_missing_file",

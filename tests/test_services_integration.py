@@ -60,6 +60,9 @@ def test_run_finds_the_tasks_and_leaves_both_files(run):
     assert not (out / f"{run_id}.parts").exists()
     assert (out / f"{run_id}.data" / "learner" / "learned.json").exists()  # the run's data folder, in the caller's
     assert "ARI 1.000" in output
+    written = (out / f"{run_id}.json").stat().st_mtime
+    moments = [record.moments[name] for name in ("teaching", "grouping", "reproduction", "write_out")]
+    assert moments == sorted(moments) and written - seconds < moments[0] and moments[-1] <= written, record.moments
 
 
 def test_no_process_is_left_behind(run):

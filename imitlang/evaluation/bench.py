@@ -60,9 +60,13 @@ they come with the ``bench`` and ``dev`` extras.
   ``speech_seed_utterances``): making the seed's demonstrations and scenes with that hearing, less with the
   oracle's;
 - ``evaluate_seed_s``: one paper2010 seed in this process after a warm-up
-  seed, synthesizer speech (hearing, grouping, 20 reproductions);
+  seed, synthesizer speech (hearing, grouping, 20 reproductions), its sounds
+  in the cache of synthesized sounds (:mod:`imitlang.speech.synth_cache`);
+  ``evaluate_seed_cold_s``, the same seed the first time, none of its sounds
+  there;
 - ``run_seed0_s``: ``imitlang run --seed 0`` from the command to its exit,
-  processes included (not with ``--quick``).
+  processes included (not with ``--quick``), and ``run_seed0_phases_s``
+  its parts (:data:`RUN_PHASES`).
 """
 
 from __future__ import annotations
@@ -102,9 +106,12 @@ __all__ = ["run_bench", "median_ms", "SCALING_DEMOS", "QUICK_SCALING_DEMOS", "GR
 
 SCALING_DEMOS = (20, 100, 400, 2000)
 QUICK_SCALING_DEMOS = (20, 100, 400)
+#: ``--tiny``: every key and the plot, nothing worth timing (a size above ALL_PAIRS_UP_TO for the sparse graph).
+TINY_SCALING_DEMOS = (20, 60, 130)
 #: The longest whole grouping of one size the bench starts, in seconds, as extrapolated from the sizes before.
 GROUPING_BUDGET_S = 400.0
 QUICK_GROUPING_BUDGET_S = 30.0
+TINY_GROUPING_BUDGET_S = 5.0
 
 
 def median_ms(fn, repeat: int, warmup: int = 1) -> float:
@@ -390,31 +397,44 @@ def bench_speech_seed(speech_dir: str | Path | None = None) -> dict:
 
 
 def bench_evaluate_seed() -> dict:
-
-
+    """One paper2010 seed in this process after a warm-up seed: with none of its sounds in the cache of
+    synthesized sounds (``evaluate_seed_cold_s``, a cache of its own, empty but for the warm-up's) and again
+    with them all there (``evaluate_seed_s``)."""
     scenario = _paper2010()
     config = learner_config("default")
+    with tempfile.TemporaryDirectory() as cache:
+        def once(seed):
+            t = time.perf_counter()
+            run_seed(scenario, seed, config, make_hearing(scenario, "audio", cache=cache))
+            return time.perf_counter() - t
 
-    def once(seed):
-        run_seed(scenario, seed, config, make_hearing(scenario, "audio"))
+        once(1)  # warm-up: imports, compilation, the synthesizer
+        cold = once(0)
+        return {"evaluate_seed_cold_s": cold, "evaluate_seed_s": once(0)}
 
-    once(1)  # warm-up: imports, compilation, the synthesizer
-    t = time.perf_counter()
-    once(0)
-    return {"evaluate_seed_s": time.perf_counter() - t}
+
+#: The parts of ``run_seed0_s``, each from the moment the demonstrator saw it begin (the results' ``moments``)
+#: to the next: from the command to the setup sent, the sounds and demonstrations sent, the grouping, the
+#: reproductions, and from the last episode scored to the command's exit.
+RUN_PHASES = ("start_up", "teaching", "grouping", "reproduction", "write_out")
 
 
 def bench_run_seed0() -> dict:
+    """``imitlang run --seed 0`` from the command to its exit, and its parts (:data:`RUN_PHASES`)."""
     with tempfile.TemporaryDirectory() as out:
-        t = time.perf_counter()
+        began, t = time.time(), time.perf_counter()
         done = subprocess.run([sys.executable, "-m", "imitlang", "run", "--seed", "0", "--out", out, "--run-id",
                                "bench", "--quiet"], capture_output=True, text=True, timeout=900)
-        seconds = time.perf_counter() - t
+        seconds, ended = time.perf_counter() - t, time.time()
         results = Path(out) / "bench.json"
-        why = json.loads(results.read_text()).get("reason", "") if results.exists() else ""
+        record = json.loads(results.read_text()) if results.exists() else {}
     if done.returncode != 0:
-        raise RuntimeError(f"imitlang run --seed 0 failed ({done.returncode}): {why or done.stderr.strip()[-500:]}")
-    return {"run_seed0_s": seconds}
+        why = record.get("reason", "") or done.stderr.strip()[-500:]
+        raise RuntimeError(f"imitlang run --seed 0 failed ({done.returncode}): {why}")
+    moments = record.get("moments", {})
+    times = [began, *(moments.get(name) for name in RUN_PHASES[1:]), ended]
+    phases = ({name: b - a for name, a, b in zip(RUN_PHASES, times, times[1:])} if None not in times else None)
+    return {"run_seed0_s": seconds, "run_seed0_phases_s": phases}
 
 
 def _versions() -> dict:
@@ -463,9 +483,13 @@ def print_table(r: dict, out=sys.stdout) -> None:
         ("the hearing of one paper2010 seed" + (" (synthesizer)" if r["speech_seed_utterances"] == "synthesizer"
                                                 else ", recorded words 1, 5, 9"),
          f"{r['speech_seed_s']:.1f} s", ""),
-        ("evaluate one paper2010 seed (synthesizer)", f"{r['evaluate_seed_s']:.1f} s", "<= 4 s"),
+        ("evaluate one paper2010 seed (synthesizer), its sounds not cached", f"{r['evaluate_seed_cold_s']:.1f} s",
+         "<= 4 s"),
+        ("  its sounds cached", f"{r['evaluate_seed_s']:.1f} s", "<= 1.5 s"),
         ("imitlang run --seed 0", "-" if r.get("run_seed0_s") is None else f"{r['run_seed0_s']:.1f} s", "<= 15 s"),
     ]
+    for name, seconds in (r.get("run_seed0_phases_s") or {}).items():
+        rows.append((f"  {name.replace('_', '-')}", f"{seconds:.1f} s", ""))
     width = max(len(a) for a, _, _ in rows)
     for name, value, target in rows:
         print(f"{name:<{width}}  {value:>22}  {target}", file=out)
@@ -500,31 +524,41 @@ def plot_scaling(rows: list[dict], path: str | Path) -> None:
 
 
 def run_bench(repeat: int = 20, seed: int = 0, quick: bool = False, json_path: str | None = None,
-              plot_path: str | None = None) -> dict:
-    """Run every benchmark, print the table, and write the JSON and the plot when asked."""
+              plot_path: str | None = None, tiny: bool = False) -> dict:
+    """Run every benchmark, print the table, and write the JSON and the plot when asked.
+
+    ``quick``: grouping up to 400 demonstrations, no ``imitlang run``;
+    ``tiny``: every key and the plot with the least work (sizes of
+    :data:`TINY_SCALING_DEMOS`, one repetition), for a test of the bench
+    itself, not for its numbers.
+    """
     rng = np.random.default_rng(seed)
+    quick = quick or tiny
+    few = 1 if tiny else None
 
     def progress(text: str) -> None:
         print(f"[bench] {text}", file=sys.stderr, flush=True)
 
-    results: dict = {"quick": quick, "versions": _versions()}
+    results: dict = {"quick": quick, "tiny": tiny, "versions": _versions()}
     progress("grouping")
-    results.update(bench_grouping(3 if quick else repeat // 4 or 1))
-    results.update(bench_scaling(QUICK_SCALING_DEMOS if quick else SCALING_DEMOS,
-                                 QUICK_GROUPING_BUDGET_S if quick else GROUPING_BUDGET_S, progress, seed))
-    progress("incremental grouping: one arrival after 100")
-    results.update(bench_incremental())
-    results.update(bench_incremental_pairs())
+    results.update(bench_grouping(few or (3 if quick else repeat // 4 or 1)))
+    sizes = TINY_SCALING_DEMOS if tiny else QUICK_SCALING_DEMOS if quick else SCALING_DEMOS
+    budget = TINY_GROUPING_BUDGET_S if tiny else QUICK_GROUPING_BUDGET_S if quick else GROUPING_BUDGET_S
+    results.update(bench_scaling(sizes, budget, progress, seed))
+    held = 20 if tiny else 100
+    progress(f"incremental grouping: one arrival after {held}")
+    results.update(bench_incremental(held, few or 3))
+    results.update(bench_incremental_pairs(held))
     learner = _learned_paper2010()
     progress("ILO-GMR and the local fits")
-    results.update(bench_ilogmr(learner, rng, 50 if quick else 10 * repeat))
-    results.update(bench_local_fit(learner, rng, 200))
+    results.update(bench_ilogmr(learner, rng, few or (50 if quick else 10 * repeat)))
+    results.update(bench_local_fit(learner, rng, 20 if tiny else 200))
     progress("speech")
-    results.update(bench_speech(rng, 10 if quick else repeat))
+    results.update(bench_speech(rng, few or (10 if quick else repeat)))
     results.update(bench_speech_seed())
-    progress("one evaluate seed")
+    progress("one evaluate seed, its sounds not in the cache and then in it")
     results.update(bench_evaluate_seed())
-    results["run_seed0_s"] = None
+    results["run_seed0_s"], results["run_seed0_phases_s"] = None, None
     if not quick:
         progress("imitlang run --seed 0")
         results.update(bench_run_seed0())

@@ -177,6 +177,10 @@ class RunRecord(SeedRecord):
     episodes: list[RunEpisodeRecord] = Field(description="per reproduction scene, in order")
     status: Literal["complete"] = Field(description="`complete`")
     episodes_redone: int = Field(description="episodes run more than once (`attempts` > 1)")
+    moments: dict[str, float] = Field({}, description="when (Unix time) each part of the run began, as the "
+                                                     "demonstrator saw it: `teaching` (the setup sent), `grouping` "
+                                                     "(the grouping asked for), `reproduction` (the grouping "
+                                                     "received), `write_out` (the last episode scored)")
     requests_asked_again: int = Field(0, description="the demonstrator's requests asked again after a timeout or "
                                                      "no answer (tries beyond each request's first; the log has "
                                                      "each with its deadline)")

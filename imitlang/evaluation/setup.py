@@ -53,7 +53,7 @@ def make_hearing(
     prototype_speakers: list[str] | None = None,
     speakers: list[str] | None = None,
     printed: bool = False,
-    cache: bool = True,
+    cache: bool | str | Path = True,
 ) -> Hearing:
     """The hearing of an experiment.
 
@@ -74,9 +74,10 @@ def make_hearing(
     printed : bool
         Hear as section II-A prints it (:class:`~imitlang.speech.prototypes.PrintedSpeechEncoder`,
         the ``paper`` variant) rather than with the default's encoder.
-    cache : bool
+    cache : bool or str or Path
         Keep the synthesizer's voices in the cache of sounds and read them back
-        (:mod:`imitlang.speech.synth_cache`; ``--no-cache``: False). The sounds are the same either way.
+        (:mod:`imitlang.speech.synth_cache`; ``--no-cache``: False), or in this
+        folder. The sounds are the same either way.
 
     Raises
     ------
