@@ -307,14 +307,16 @@ def serve(args) -> int:
         workers = {k: v for k, v in runner.procs.items() if k != "router"}
         _stop(workers, None, 20.0)
         runner.procs["router"].send_signal(signal.SIGTERM)
+        codes = {k: p.returncode for k, p in workers.items()}
+        if code == 0 and all(c in (0, None) for c in codes.values()):  # the recordings are whole: merged while
+            save_blueprint(parts_dir / "blueprint.rrd", run_id, framings_for(args))  # the router stops
+            merge(runner.parts(), rrd)
         _stop(runner.procs, runner.pgid, 10.0)
         codes = {k: p.returncode for k, p in runner.procs.items()}
         if code != 0 or any(c not in (0, None) for c in codes.values()):
             print(f"[launcher] failed: exit codes {codes}"
                   + (f"; the results say why: {results}" if results.exists() else ""), file=sys.stderr, flush=True)
             return code or 1
-        save_blueprint(parts_dir / "blueprint.rrd", run_id, framings_for(args))
-        merge(runner.parts(), rrd)
         if not getattr(args, "keep_parts", False):
             shutil.rmtree(parts_dir, ignore_errors=True)
         print_run(read_json(RunRecord, results))
