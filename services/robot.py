@@ -13,7 +13,11 @@ a put made while the router is down is lost) and takes the world's step
 An episode is identified by (episode, attempt): a setup of the episode it
 is running with a higher attempt (the demonstrator redoes an episode a fault
 interrupted) aborts the current one and starts again; a setup it has seen
-already is acknowledged and changes nothing. With no command it waits while
+already is acknowledged and changes nothing, except that the running
+episode's own setup sent again with fewer ticks ends it once it has made
+that many (the teacher stops a reproduction whose path left the table:
+ended by "aborted", "stopped" in the outcome's detail, and nothing is
+redone). With no command it waits while
 the learner is up or within its grace period (a restarting learner, a
 router outage), and ends the episode as an error when the learner has been
 gone longer, or after ``--give-up`` seconds.
@@ -52,6 +56,7 @@ class RobotService:
         self.commands: dict[tuple[int, int, int], RobotCommand] = {}
         self.step = 0
         self.running: tuple[int, int] | None = None
+        self.budget = 0  # the ticks the running episode may make: its setup's, or fewer when sent again so
         self.stopped = False
         bus.status_extra = lambda: dict(episode=None if self.running is None else self.running[0])
         #: The handler of each key the robot serves (``robot/setup/*``, and ``robot/command``).
@@ -76,7 +81,9 @@ class RobotService:
         if setup is None:
             return
         self.bus.ack(item, str(setup.episode))
-        if (setup.episode, setup.attempt) in self.seen:  # a resend
+        if (setup.episode, setup.attempt) in self.seen:  # a resend; with fewer ticks, of the running one: a stop
+            if (setup.episode, setup.attempt) == self.running:
+                self.budget = min(self.budget, setup.n_ticks)
             return
         self.seen.add((setup.episode, setup.attempt))
         self.pending.append(setup)
@@ -108,7 +115,7 @@ class RobotService:
         """Wait for the command of a tick, handling other input meanwhile; (None, why) when there is none."""
         key = (setup.episode, setup.attempt, tick)
         start = last_sent = time.monotonic()
-        while key not in self.commands:
+        while tick < self.budget and key not in self.commands:
             now = time.monotonic()
             if self.stopped:
                 return None, "stopped"
@@ -122,11 +129,14 @@ class RobotService:
                 self.bus.put(self.bus.keys.robot_state, state)
                 last_sent = now
             self.bus.handle_next(self.handle, 0.05)
+        if tick >= self.budget:
+            return None, f"aborted: stopped after {tick} ticks, its setup came again with {self.budget}"
         return self.commands.pop(key), ""
 
     def run_episode(self, setup: EpisodeSetup) -> EpisodeOutcome:
         """Closed loop until the episode is over, or no command comes."""
         self.running = (setup.episode, setup.attempt)
+        self.budget = setup.n_ticks
         self.bus.state = f"episode {setup.episode}"
         episode = Episode(SimulatedRobot(np.array(setup.hand_start), np.array(setup.object_position)),
                           setup.n_ticks, setup.stop_rule())

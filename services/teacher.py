@@ -8,7 +8,15 @@ checks), then asks it to regroup (``learner/learn``: a teaching learner
 regroups from its last grouping, II-C incremental) and shows the page the
 tasks it found. A reproduction is a scene (``scene/<n>``) and an episode
 (``robot/setup/<n>``); the page draws the robot's path from ``robot/state``
-as it arrives.
+as it arrives, and a path that leaves the table is stopped there (the
+episode's setup sent again with the ticks it has made: the robot ends it).
+
+Every page that holds the token shows the same session: each change (the
+environment sounds, a demonstration and its regrouping, a selection, an
+episode's end, the end of teaching) is pushed to all of them on the event
+stream as the whole state (:meth:`Teacher.state`), which the pages redraw
+from. The tasks keep their numbers and colours across regroupings
+(:func:`imitlang.io.teaching.stable_task_numbers`), the same on every page.
 
 The page is served by aiohttp (one library for the HTTP routes, the
 server-sent events of the robot's path, and a client the browser test
@@ -73,12 +81,15 @@ from imitlang.io.teaching import (
     TaughtDemonstration,
     TeachingError,
     TeachingSession,
+    check_on_table,
     check_word,
     drawn_hand,
     environment_of,
+    on_table,
     random_hand_start,
     random_object,
     read_wav,
+    stable_task_numbers,
     table_of,
 )
 from imitlang.learning.multitask_learner import learner_config
@@ -113,6 +124,8 @@ TOKEN_HEADER = "X-Imitlang-Token"
 PROGRESS_EVERY = 5.0
 #: Seconds a regrouping may take (beyond the deadline of any request), on a loaded machine.
 LONG_WORK = 600.0
+#: Seconds the robot is asked for to stop an episode whose path left the table (it answers at once).
+STOP_DEADLINE = 10.0
 
 
 # -- what the page sends ----------------------------------------------------------
@@ -213,14 +226,46 @@ class Teacher:
         self.deadline = deadline
         self.rng = np.random.default_rng([seed, 7])
         self.session = TeachingSession(scenario.noise.step)
+        self.extent = table_of(scenario)["extent"]
         self.ready = False
+        #: The number the page shows each demonstration's task under, and every number given so far.
+        self.labels_shown: list[int] = []
+        self.numbers_given: set[int] = set()
+        self.task_numbers: dict[int, int] = {}  # the learner's task -> the number shown
         self.learned: LearnResult | None = None
         self.episode = 0
         self.moving: int | None = None  # the episode the robot runs now
+        #: Each episode asked for: its task (the number shown), framing, path so far, end, where it left the table.
+        self.episodes: list[dict] = []
+        self.setups: dict[int, EpisodeSetup] = {}
+        self.lock = threading.Lock()  # the episodes change on the relay's thread too
+        self.version = 0  # counts the changes pushed to the pages: a page keeps the newest state it got
         self.sent = 0  # demonstrations sent to the learner, held or not: each drawing gets an id of its own
+        #: Where the session's data set and recording are written when teaching ends (set by :func:`serve`).
+        self.files: dict[str, str] = {}
+        self.finished: dict | None = None
         #: Tells every open page an event (set by the page's server; progress while the learner works).
         self.notify: Callable[[dict], None] = lambda event: None
         self._synthesizer = None
+
+    @property
+    def learned(self) -> LearnResult | None:
+        """The learner's last grouping; setting it numbers its tasks as the pages show them.
+
+        Each task keeps the number of the task it shares most demonstrations
+        with in the grouping before (:func:`stable_task_numbers`), so that a
+        demonstration keeps its colour while the learner renumbers its tasks,
+        and a robot's path still names the task it reproduced.
+        """
+        return self._learned
+
+    @learned.setter
+    def learned(self, result: LearnResult | None) -> None:
+        self._learned = result
+        if result is not None:
+            self.task_numbers = stable_task_numbers(self.labels_shown, result.labels, self.numbers_given)
+            self.labels_shown = [self.task_numbers[label] for label in result.labels]
+            self.numbers_given |= set(self.task_numbers.values())
 
     # -- what the person says -------------------------------------------------
     def sound_of(self, heard: Heard) -> tuple[Sound, str | None]:
@@ -267,6 +312,8 @@ class Teacher:
         what the person said (:meth:`sound_of`).
         """
         check_drawn_length(drawn.points, self.scenario.noise.step)  # the drawing's problems first: they are seen
+        check_on_table(drawn.points, self.extent, "points", "the drawing")
+        check_on_table([drawn.object], self.extent, "object", "the object")
         hand = drawn_hand(drawn.points, self.scenario.noise.step)
         if not self.ready:
             raise TeachingError("first give the learner its environment sounds (say a few words, or skip)")
@@ -307,6 +354,8 @@ class Teacher:
             raise TeachingError("show the learner at least two demonstrations before asking for a reproduction")
         if self.moving is not None:
             raise TeachingError(f"the robot is still reproducing episode {self.moving}; wait until it is over")
+        check_on_table([asked.hand], self.extent, "hand", "the hand's start")
+        check_on_table([asked.object], self.extent, "object", "the object")
         hand, obj = np.asarray(asked.hand, dtype=float), np.asarray(asked.object, dtype=float)
         sound, _ = self.sound_of(asked)
         episode = self.episode
@@ -315,14 +364,27 @@ class Teacher:
             SceneMessage(episode=episode, hand_start=hand.tolist(), object_position=obj.tolist(),
                          utterance=Utterance.from_sound(sound)),
             SelectionMessage, timeout=30.0, deadline=self.deadline)
-        self.bus.request(self.bus.keys.robot_setup(episode),
-                         EpisodeSetup(episode=episode, hand_start=hand.tolist(), object_position=obj.tolist(),
-                                      n_ticks=self.scenario.reproduction_ticks, check_every=CHECK_EVERY),
-                         Ack, deadline=self.deadline)
+        task = self.task_numbers.get(selection.task, selection.task)
+        setup = EpisodeSetup(episode=episode, hand_start=hand.tolist(), object_position=obj.tolist(),
+                             n_ticks=self.scenario.reproduction_ticks, check_every=CHECK_EVERY)
+        record = {"episode": episode, "task": task, "learner_task": selection.task, "framing": selection.framing,
+                  "hand_start": hand.tolist(), "object": obj.tolist(), "path": [], "ticks": 0, "ended_by": None,
+                  "left": None}
+        with self.lock:  # before the robot starts: its first state and its outcome find the episode
+            self.episodes.append(record)
+            self.setups[episode] = setup
+            self.moving = episode
+        try:
+            self.bus.request(self.bus.keys.robot_setup(episode), setup, Ack, deadline=self.deadline)
+        except BaseException:
+            with self.lock:
+                self.episodes.remove(record)
+                self.moving = None
+            raise
         self.episode += 1
-        self.moving = episode
-        log(ROLE, f"episode {episode}: the learner chose task {selection.task} ({selection.framing})")
-        return {"episode": episode, "task": selection.task, "framing": selection.framing,
+        log(ROLE, f"episode {episode}: the learner chose task {selection.task} ({selection.framing}), "
+                  f"shown as task {task}")
+        return {"episode": episode, "task": task, "learner_task": selection.task, "framing": selection.framing,
                 "log_scores": selection.log_scores, "n_ticks": self.scenario.reproduction_ticks}
 
     def placement(self) -> dict:
@@ -335,19 +397,92 @@ class Teacher:
         return {**table_of(self.scenario), "scenario": self.scenario.name, **self.placement(), **self.state()}
 
     def state(self) -> dict:
-        """What the page shows: the demonstrations and the learner's tasks."""
+        """What every page shows: the demonstrations, the learner's tasks, the episodes, the end.
+
+        ``learned.labels`` and each task's ``index`` are the numbers the
+        pages show (:attr:`learned`); ``learned.learner_labels`` and
+        ``learner_index`` are the learner's own. ``version`` counts the
+        changes pushed so far (:meth:`changed`).
+        """
         demos = [{"id": d.id, "hand": d.hand.tolist(), "object": d.object_position.tolist(), "said": d.said,
                   "word": d.word} for d in self.session.demonstrations]
         learned = None
         if self.learned is not None:
-            learned = {"n_tasks": self.learned.n_tasks, "labels": self.learned.labels,
-                       "tasks": [t.model_dump() for t in self.learned.tasks]}
-        return {"ready": self.ready, "demonstrations": demos, "learned": learned, "moving": self.moving}
+            tasks = [{**t.model_dump(), "index": self.task_numbers[t.index], "learner_index": t.index}
+                     for t in self.learned.tasks]
+            learned = {"n_tasks": self.learned.n_tasks, "labels": list(self.labels_shown),
+                       "learner_labels": self.learned.labels, "tasks": sorted(tasks, key=lambda t: t["index"])}
+        with self.lock:
+            episodes = [{**e, "path": list(e["path"])} for e in self.episodes]
+            moving, version = self.moving, self.version
+        return {"ready": self.ready, "demonstrations": demos, "learned": learned, "moving": moving,
+                "episodes": episodes, "extent": self.extent, "finished": self.finished, "version": version}
+
+    def changed(self) -> None:
+        """Push the whole state to every open page: one more change (the pages keep the newest version)."""
+        with self.lock:
+            self.version += 1
+        self.notify({"type": "session", "state": self.state()})
 
     def over(self, episode: int) -> None:
         """The robot's outcome of ``episode`` arrived."""
         if self.moving == episode:
             self.moving = None
+
+    def robot_moved(self, state: RobotState) -> list[dict]:
+        """A robot state, as the pages' events; a path that leaves the table is stopped there.
+
+        The state's hand extends the episode's path. The first hand off the
+        table (:func:`on_table`) is kept with its episode and told to the
+        pages, and the episode's setup is sent again with the ticks made so
+        far, which ends it on the robot (:mod:`imitlang.services.robot`).
+        """
+        events = [{"type": "state", "episode": state.episode, "tick": state.tick, "hand": list(state.hand)}]
+        with self.lock:
+            record = self._record(state.episode)
+            if record is None or record["ended_by"] is not None:
+                return events
+            path = record["path"]
+            path[len(path):] = [list(state.hand)] * (state.tick + 1 - len(path))  # a state missed: its neighbour
+            path[state.tick] = list(state.hand)
+            left = record["left"] is None and not on_table([state.hand], self.extent)[0]
+            if left:
+                record["left"] = {"at": list(state.hand), "tick": state.tick}
+        if left:
+            x, y = state.hand
+            log(ROLE, f"episode {state.episode}: the robot's path left the table at ({x:.2f}, {y:.2f}), tick "
+                      f"{state.tick}; stopping it")
+            events.append({"type": "left", "episode": state.episode, "at": list(state.hand), "tick": state.tick})
+            self.stop_episode(state.episode, state.tick)
+        return events
+
+    def stop_episode(self, episode: int, ticks: int) -> None:
+        """End ``episode`` on the robot after ``ticks`` ticks: its setup again, with that many ticks."""
+        setup = self.setups[episode].model_copy(update={"n_ticks": max(ticks, 1)})
+        try:
+            self.bus.request(self.bus.keys.robot_setup(episode), setup, Ack, deadline=STOP_DEADLINE)
+        except (TimeoutError, ProtocolError) as exc:  # it runs to its own end, still drawn as having left
+            log(ROLE, f"episode {episode}: the robot was not stopped ({exc})")
+
+    def robot_done(self, outcome: EpisodeOutcome) -> dict:
+        """An episode's outcome: kept with its episode; the pages' event."""
+        with self.lock:
+            record = self._record(outcome.episode)
+            if record is not None:
+                record.update(path=[list(p) for p in outcome.path], ticks=outcome.ticks, ended_by=outcome.ended_by)
+            left = None if record is None else record["left"]
+            self.over(outcome.episode)
+        return {"type": "outcome", "episode": outcome.episode, "ticks": outcome.ticks, "ended_by": outcome.ended_by,
+                "path": outcome.path, "left": left}
+
+    def _record(self, episode: int) -> dict | None:
+        return next((e for e in self.episodes if e["episode"] == episode), None)
+
+    def finish(self) -> dict:
+        """Teaching is over: where its files are written, kept in the state; the pages' event."""
+        if self.finished is None:
+            self.finished = dict(self.files)
+        return {"type": "finished", **self.finished}
 
     def stop(self, reason: str) -> None:
         self.bus.put(self.bus.keys.control, Control(command="stop", reason=reason))
@@ -400,9 +535,16 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event, limit
         response.headers["Cache-Control"] = "no-store"
         return response
 
-    async def on_bus(fn, *args):
+    async def on_bus(fn, *args, changes: bool = False):
+        """``fn(*args)`` on the bus's thread, as JSON; when it ``changes`` the session, every page is told."""
+        def run():
+            answer = fn(*args)
+            if changes:
+                teacher.changed()
+            return answer
+
         try:
-            return web.json_response(await asyncio.get_running_loop().run_in_executor(worker, fn, *args))
+            return web.json_response(await asyncio.get_running_loop().run_in_executor(worker, run))
         except Refusal as exc:
             return refused(exc)
         except (TeachingError, ProtocolError, ValueError) as exc:
@@ -444,21 +586,21 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event, limit
             own = [read_wav(decode_base64(w, f"word {i + 1}"), f"word {i + 1}") for i, w in enumerate(asked.sounds)]
         except TeachingError as exc:
             return refused(exc)
-        return await on_bus(teacher.start, own)
+        return await on_bus(teacher.start, own, changes=True)
 
     async def demonstration(request):
         try:
             drawn = await body(request, DemonstrationRequest)
         except TeachingError as exc:
             return refused(exc)
-        return await on_bus(teacher.demonstrate, drawn)
+        return await on_bus(teacher.demonstrate, drawn, changes=True)
 
     async def reproduce(request):
         try:
             asked = await body(request, ReproductionRequest)
         except TeachingError as exc:
             return refused(exc)
-        return await on_bus(teacher.reproduce, asked)
+        return await on_bus(teacher.reproduce, asked, changes=True)
 
     async def state(request):
         return await on_bus(teacher.state)
@@ -498,8 +640,10 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event, limit
             await body(request, FinishRequest)
         except TeachingError as exc:
             return refused(exc)
+        ended = teacher.finish()
+        broadcast(ended)  # before the streams end: every page says where the files are
         finish.set()
-        return web.json_response({"finished": True})
+        return web.json_response({"finished": True, **ended})
 
     app = web.Application(middlewares=[guard], client_max_size=MAX_REQUEST_BYTES)
     app.router.add_get("/", index)
@@ -512,7 +656,11 @@ def make_app(teacher: Teacher, token: str, port_of, finish: asyncio.Event, limit
     app.router.add_get("/api/events", events)
     app.router.add_get("/api/session.zip", archive)
     app.router.add_post("/api/finish", end)
-    app[BROADCAST] = lambda event: [q.put_nowait(event) for q in list(listeners)]
+    def broadcast(event: dict) -> None:
+        for queue in list(listeners):
+            queue.put_nowait(event)
+
+    app[BROADCAST] = broadcast
     app[WORKER] = worker
     app[LIMITS], app[REFUSALS], app[CONNECTIONS] = limits, refusals, connections
 
@@ -554,7 +702,12 @@ async def start_page(app: web.Application, sock: socket.socket) -> web.AppRunner
 
 
 def relay(teacher: Teacher, loop: asyncio.AbstractEventLoop, broadcast, finish: asyncio.Event) -> None:
-    """The bus's robot states and episode outcomes, to every page listening (runs on its own thread)."""
+    """The bus's robot states and episode outcomes, to every page listening (runs on its own thread).
+
+    A state goes through :meth:`Teacher.robot_moved` (which stops a path
+    that leaves the table), an outcome through :meth:`Teacher.robot_done`,
+    after which the whole state is pushed (:meth:`Teacher.changed`).
+    """
     bus = teacher.bus
     while not finish.is_set():
         item = bus.next(0.2)
@@ -562,18 +715,17 @@ def relay(teacher: Teacher, loop: asyncio.AbstractEventLoop, broadcast, finish: 
             continue
         try:
             if item.key == bus.keys.robot_state:
-                s = decode(RobotState, item.payload)
-                event = {"type": "state", "episode": s.episode, "tick": s.tick, "hand": list(s.hand)}
+                events = teacher.robot_moved(decode(RobotState, item.payload))
             elif item.key.startswith(bus.keys.episode("")):
-                o = decode(EpisodeOutcome, item.payload)
-                teacher.over(o.episode)
-                event = {"type": "outcome", "episode": o.episode, "ticks": o.ticks, "ended_by": o.ended_by,
-                         "path": o.path}
+                events = [teacher.robot_done(decode(EpisodeOutcome, item.payload))]
             else:
                 continue
         except ProtocolError:
             continue
-        loop.call_soon_threadsafe(broadcast, event)
+        for event in events:
+            loop.call_soon_threadsafe(broadcast, event)
+        if events[0]["type"] == "outcome":
+            teacher.changed()
 
 
 async def _serve_page(args, teacher: Teacher) -> None:
@@ -597,6 +749,9 @@ async def _serve_page(args, teacher: Teacher) -> None:
         await asyncio.wait_for(finish.wait(), args.lifetime)
     except asyncio.TimeoutError:
         log(ROLE, f"lifetime of {args.lifetime} s over; stopping")
+    if teacher.finished is None:  # Ctrl-C or the lifetime, not the page's button: the pages are told as well
+        app[BROADCAST](teacher.finish())
+    await asyncio.sleep(0.2)  # the event streams write the end before they close
     await runner.cleanup()
     app[WORKER].shutdown(wait=True)
 
@@ -609,6 +764,9 @@ def serve(args) -> int:
         bus.subscribe(bus.keys.robot_state)
         bus.subscribe(bus.keys.episode())
         teacher = Teacher(bus, scenario, args.variant, args.seed, deadline=args.grace + 30.0)
+        if args.session:  # the launcher merges the recording beside the session's data set, as <run-id>.rrd
+            session = Path(args.session).resolve()
+            teacher.files = {"session": str(session), "recording": str(session.parent / f"{args.run_id}.rrd")}
         bus.state = "waiting for the person"
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
         asyncio.run(_serve_page(args, teacher))

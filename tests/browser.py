@@ -139,28 +139,33 @@ class Chromium:
             if value:
                 return value
             if time.monotonic() > deadline:
+                said = await self.evaluate("(document.getElementById('message') || {}).textContent")
                 raise BrowserError(f"timed out after {timeout:g} s waiting for {what or expression}; "
-                                   f"console: {self.console[-5:]}")
+                                   f"console: {self.console[-5:]}; the page's message: {said!r}")
             await asyncio.sleep(0.1)
 
     async def centre(self, selector: str) -> tuple[float, float]:
-        box = await self.evaluate(f"(() => {{ const r = document.querySelector({json.dumps(selector)})"
-                                  ".getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; })()")
+        """The middle of the element on the screen, scrolled into view first (as a person scrolls to it)."""
+        box = await self.evaluate(f"(() => {{ const e = document.querySelector({json.dumps(selector)}); "
+                                  "if (!e) return null; e.scrollIntoView({block: 'nearest'}); "
+                                  "const r = e.getBoundingClientRect(); "
+                                  "return [r.x + r.width / 2, r.y + r.height / 2]; })()")
         if box is None:
             raise BrowserError(f"no element {selector}")
         return box[0], box[1]
 
-    async def mouse(self, kind: str, x: float, y: float, buttons: int = 1) -> None:
+    async def mouse(self, kind: str, x: float, y: float, buttons: int = 1, clicks: int = 1) -> None:
         moved = kind == "mouseMoved"
         await self.send("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left" if buttons or not moved
-                        else "none", buttons=buttons, clickCount=0 if moved else 1, pointerType="mouse")
+                        else "none", buttons=buttons, clickCount=0 if moved else clicks, pointerType="mouse")
 
-    async def click(self, selector: str) -> None:
-        """A mouse click in the middle of the element, as a person's."""
+    async def click(self, selector: str, clicks: int = 1) -> None:
+        """A mouse click in the middle of the element, as a person's; ``clicks=2``: a double click."""
         x, y = await self.centre(selector)
         await self.mouse("mouseMoved", x, y, buttons=0)
-        await self.mouse("mousePressed", x, y)
-        await self.mouse("mouseReleased", x, y, buttons=0)
+        for n in range(1, clicks + 1):  # as Chromium sends a double click: press, release, press, release
+            await self.mouse("mousePressed", x, y, clicks=n)
+            await self.mouse("mouseReleased", x, y, buttons=0, clicks=n)
 
     async def drag(self, points: list[tuple[float, float]], seconds: float) -> None:
         """Press at the first point, move through the others over ``seconds``, release at the last."""
@@ -178,6 +183,9 @@ class Chromium:
         await self.evaluate(f"document.querySelector({json.dumps(selector)}).select()")
         await self.send("Input.insertText", text=text)
 
-    async def screenshot(self, path: str | Path) -> None:
-        data = await self.send("Page.captureScreenshot", format="png")
-        Path(path).write_bytes(base64.b64decode(data["data"]))
+    async def screenshot(self, path: str | Path | None = None) -> bytes:
+        """The viewport as a PNG (written to ``path`` too when given)."""
+        data = base64.b64decode((await self.send("Page.captureScreenshot", format="png"))["data"])
+        if path is not None:
+            Path(path).write_bytes(data)
+        return data

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import itertools
 import zipfile
 
 import numpy as np
@@ -16,12 +17,14 @@ from imitlang.io.teaching import (
     TaughtDemonstration,
     TeachingError,
     TeachingSession,
+    check_on_table,
     check_word,
     drawn_hand,
     environment_of,
     random_hand_start,
     random_object,
     read_wav,
+    stable_task_numbers,
     table_of,
 )
 from imitlang.numerics.seeds import SeedStreams
@@ -77,6 +80,79 @@ def test_a_drawing_becomes_equal_steps_of_the_demonstrators_step_whatever_its_sp
 def test_a_drawing_that_is_no_demonstration_is_refused_with_the_reason(points, problem):
     with pytest.raises(TeachingError, match=problem):
         drawn_hand(points, 0.03)
+
+
+def test_too_short_says_in_table_units_how_long_the_drawing_was_and_the_least():
+    with pytest.raises(TeachingError) as refused:
+        drawn_hand([[0, 0, 0], [0.05, 0, 0.1], [0.1, 0, 0.2]], 0.03)
+    assert str(refused.value) == ("the drawing is 0.10 table units long, too short for a demonstration "
+                                  "(at least 0.30 table units: 10 steps of 0.03)")
+
+
+def test_a_drawing_or_a_point_off_the_table_is_refused_naming_the_field_and_the_tables_bounds():
+    extent = table_of(load_scenario("paper2010"))["extent"]
+    (x0, x1), (y0, y1) = extent["x"], extent["y"]
+    edges = [[x0, y0, 0.0], [x1, y0, 0.1], [x1, y1, 0.2], [x0, y1, 0.3]]
+    check_on_table(edges, extent, "points", "the drawing")  # the edges are the table's
+    check_on_table([], extent, "points", "the drawing")  # an empty drawing is refused for that, not here
+    with pytest.raises(TeachingError) as refused:
+        check_on_table([[0.0, 0.0, 0.0], [0.0, -3.0, 0.5], [0.0, -4.7, 1.0]], extent, "points", "the drawing")
+    assert str(refused.value) == ("points: the drawing leaves the table at (0.00, -3.00) (point 2 of 3); "
+                                  f"the table is x {x0:.2f} to {x1:.2f}, y {y0:.2f} to {y1:.2f} (table units)")
+    with pytest.raises(TeachingError, match=r"^hand: the hand's start is off the table, at \(0\.00, -2\.74\); "
+                                            r"the table is x -2\.60"):
+        check_on_table([[0.0, -2.74]], extent, "hand", "the hand's start")
+
+
+def _shown(old, new, taken=()):
+    numbers = stable_task_numbers(old, new, taken)
+    return [numbers[label] for label in new]
+
+
+def test_a_regrouping_that_only_renumbers_the_tasks_changes_no_number_shown():
+    assert _shown([], [3, 3, 1]) == [0, 0, 1]  # the first grouping: in the order of the first demonstrations
+    assert _shown([0, 0, 1, 1], [1, 1, 0, 0, 0]) == [0, 0, 1, 1, 1]
+    assert _shown([0, 0, 1, 1, 1], [2, 2, 0, 0, 0, 1]) == [0, 0, 1, 1, 1, 2]  # a new task, a new number
+    assert _shown([4, 4, 2, 2], [0, 0, 1, 1]) == [4, 4, 2, 2]  # numbers are kept, not made 0, 1, ...
+
+
+def test_a_split_keeps_the_number_for_the_larger_part_and_a_merge_for_the_larger_member():
+    assert _shown([0, 0, 0, 0], [5, 5, 5, 2, 2]) == [0, 0, 0, 1, 1]
+    # demonstrations 1 and 2 (task 1) and 0 (task 0) merge: the merged task is 1; 0 and 2 are not given again
+    assert _shown([0, 1, 1, 2], [0, 0, 0, 0, 1]) == [1, 1, 1, 1, 3]
+    assert _shown([0, 1], [0, 0, 1], taken=[2, 3]) == [0, 0, 4]  # a number a robot's path still names is kept
+
+
+def test_the_pairs_share_the_most_demonstrations_in_all_not_each_its_best():
+    # new task 0 shares 3 with old 0 and 2 with old 1; new task 1 shares 2 with old 0: the best pairing is 0-1, 1-0
+    assert stable_task_numbers([0, 0, 0, 0, 0, 1, 1], [0, 0, 0, 1, 1, 0, 0]) == {0: 1, 1: 0}
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_the_numbers_are_distinct_and_the_pairs_share_as_many_as_any_pairing(seed):
+    rng = np.random.default_rng(seed)
+    n_old = int(rng.integers(0, 12))
+    old = rng.integers(0, 4, n_old).tolist()
+    new = rng.integers(0, 4, n_old + int(rng.integers(1, 4))).tolist()
+    numbers = stable_task_numbers(old, new)
+    assert set(numbers) == set(new) and len(set(numbers.values())) == len(numbers)
+
+    def shared(mapping):
+        return sum(sum(1 for o, n in zip(old, new) if n == a and o == b) for a, b in mapping.items())
+
+    olds, news = sorted(set(old)), sorted(set(new))
+    best = max((shared(dict(zip(news, perm))) for perm in itertools.permutations(olds + [-1] * len(news), len(news))),
+               default=0)
+    assert shared({a: b for a, b in numbers.items() if b in olds}) == best
+    for task, number in numbers.items():  # an old number only for a task that shares a demonstration with it
+        assert number not in olds or shared({task: number}) > 0, (old, new, numbers)
+    fresh = sorted(n for n in numbers.values() if n not in olds)
+    assert fresh == [n for n in range(len(olds) + len(news)) if n not in olds][:len(fresh)]
+
+
+def test_more_labels_before_than_after_a_regrouping_is_an_error():
+    with pytest.raises(ValueError, match="3 old labels for 2"):
+        stable_task_numbers([0, 0, 1], [0, 0])
 
 
 def test_a_recorded_word_is_read_in_any_rate_and_channels_and_bad_ones_are_refused():

@@ -10,6 +10,11 @@ The pieces of ``imitlang teach`` that are neither web nor bus
   of a demonstration: equal arc-length steps of the scenario's demonstrator
   step, so that a person's drawing speed on a screen does not enter the
   grouping (as :func:`imitlang.io.demonstration_files.normalise` does for files);
+* :func:`check_on_table` refuses a drawing, an object or a hand start off
+  the table, naming the field and the table's bounds;
+* :func:`stable_task_numbers` keeps the number (and colour) the page shows
+  each task under across regroupings: a regrouped task keeps the number of
+  the task it shares most demonstrations with;
 * :func:`read_wav` reads what the browser recorded, with a one-line error
   (saying nothing is heard as room noise,
   :func:`imitlang.speech.sound.make_silence`: II-A, silence is a sound);
@@ -29,13 +34,16 @@ tasks from unlabeled demonstrations with context as language. Section III-A
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import re
 import zipfile
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import soundfile
+from scipy.optimize import linear_sum_assignment
 
 from imitlang.speech.prototypes import SpeechEncoder, encoder_settings
 from imitlang.speech.sound import Sound
@@ -46,8 +54,9 @@ from imitlang.world.scenario import Region, Scenario
 from .demonstration_files import resample_path
 from .protocol import MAX_SAMPLE_RATE, MAX_SOUND_SECONDS
 
-__all__ = ["TeachingError", "table_of", "random_object", "random_hand_start", "drawn_hand", "read_wav",
-           "check_word", "environment_of", "TaughtDemonstration", "TeachingSession"]
+__all__ = ["TeachingError", "table_of", "on_table", "check_on_table", "stable_task_numbers", "random_object",
+           "random_hand_start", "drawn_hand", "read_wav", "check_word", "environment_of", "TaughtDemonstration",
+           "TeachingSession"]
 
 #: The shortest drawing taken as a demonstration, in demonstrator steps of arc length.
 MIN_DRAWN_STEPS = 10
@@ -102,6 +111,110 @@ def table_of(scenario: Scenario, margin: float = 0.3) -> dict:
             "step": scenario.noise.step}
 
 
+def on_table(points, extent: dict) -> np.ndarray:
+    """Whether each position is on the table (its edges included).
+
+    Parameters
+    ----------
+    points : array-like, shape (n, 2) or more columns
+        Positions in table units (the first two columns; a drawing's ``t`` is ignored).
+    extent : dict
+        ``{"x": [lo, hi], "y": [lo, hi]}``, :func:`table_of`'s ``extent``.
+
+    Returns
+    -------
+    inside : array of bool, shape (n,)
+    """
+    a = np.asarray(points, dtype=float).reshape(len(points), -1) if len(points) else np.zeros((0, 2))
+    return ((a[:, 0] >= extent["x"][0]) & (a[:, 0] <= extent["x"][1])
+            & (a[:, 1] >= extent["y"][0]) & (a[:, 1] <= extent["y"][1]))
+
+
+def describe_table(extent: dict) -> str:
+    """The table's bounds in words, for a refusal."""
+    return (f"the table is x {extent['x'][0]:.2f} to {extent['x'][1]:.2f}, y {extent['y'][0]:.2f} to "
+            f"{extent['y'][1]:.2f} (table units)")
+
+
+def check_on_table(points, extent: dict, field: str, what: str) -> None:
+    """Refuse positions off the table: what the page would not take, from any client.
+
+    Parameters
+    ----------
+    points : array-like, shape (n, 2) or (n, 3)
+        A drawing (``x, y, t``), or one position as a list of one.
+    extent : dict
+        :func:`table_of`'s ``extent``.
+    field : str
+        The request's field, named in the refusal.
+    what : str
+        What the positions are ("the drawing", "the object").
+
+    Raises
+    ------
+    TeachingError
+        One line: the field, the first position off the table, and the table's bounds.
+    """
+    off = np.flatnonzero(~on_table(points, extent))
+    if not len(off):
+        return
+    x, y = (float(v) for v in np.asarray(points[off[0]], dtype=float)[:2])
+    where = (f"leaves the table at ({x:.2f}, {y:.2f}) (point {off[0] + 1} of {len(points)})" if len(points) > 1
+             else f"is off the table, at ({x:.2f}, {y:.2f})")
+    raise TeachingError(f"{field}: {what} {where}; {describe_table(extent)}")
+
+
+def stable_task_numbers(old_labels: Sequence[int], new_labels: Sequence[int],
+                        taken: Iterable[int] = ()) -> dict[int, int]:
+    """The number the page shows each task of a regrouping under, so that numbers stay with demonstrations.
+
+    The learner numbers its tasks afresh at each regrouping; shown as they
+    come, a task's number and colour would jump from one regrouping to the
+    next. Each new task takes instead the number of the old task it shares
+    most demonstrations with, the pairs chosen together so that the shared
+    demonstrations are the most in all (the Hungarian assignment on the
+    overlap counts); a new task that shares none with an old one left
+    unpaired gets the smallest number not given before.
+
+    Parameters
+    ----------
+    old_labels : sequence of int
+        The number each demonstration was shown under before the regrouping:
+        the first ``len(old_labels)`` demonstrations of ``new_labels``.
+    new_labels : sequence of int
+        The learner's task of each demonstration after the regrouping.
+    taken : iterable of int
+        Numbers given before to tasks gone since (a robot's path may still
+        name one): a new task does not take them. The old labels' numbers are
+        taken in any case.
+
+    Returns
+    -------
+    numbers : dict
+        ``{learner's task: number shown}`` for every task of ``new_labels``; the numbers are distinct.
+
+    Raises
+    ------
+    ValueError
+        More old labels than new ones.
+    """
+    old, new = np.asarray(old_labels, dtype=int), np.asarray(new_labels, dtype=int)
+    if len(old) > len(new):
+        raise ValueError(f"{len(old)} old labels for {len(new)} demonstrations regrouped")
+    new_tasks = list(dict.fromkeys(new.tolist()))  # in the order of their first demonstration
+    old_tasks = list(dict.fromkeys(old.tolist()))
+    shared = np.array([[np.count_nonzero((new[:len(old)] == a) & (old == b)) for b in old_tasks] for a in new_tasks],
+                      dtype=int).reshape(len(new_tasks), len(old_tasks))
+    rows, cols = linear_sum_assignment(shared, maximize=True)
+    numbers = {new_tasks[r]: old_tasks[c] for r, c in zip(rows, cols) if shared[r, c] > 0}
+    given = set(old_tasks) | set(taken) | set(numbers.values())
+    free = (n for n in itertools.count() if n not in given)
+    for task in new_tasks:
+        if task not in numbers:
+            numbers[task] = next(free)
+    return numbers
+
+
 def random_object(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
     """An object position drawn uniformly in one of the object regions, shape (2,)."""
     regions = _object_regions(scenario)
@@ -142,8 +255,8 @@ def drawn_hand(points, step: float) -> np.ndarray:
         raise TeachingError("the drawing's times go backwards")
     length = float(np.sum(np.linalg.norm(np.diff(a[:, :2], axis=0), axis=1)))
     if length < MIN_DRAWN_STEPS * step:
-        raise TeachingError(f"the drawing is {length:.2f} long, too short for a demonstration "
-                            f"(at least {MIN_DRAWN_STEPS * step:.2f})")
+        raise TeachingError(f"the drawing is {length:.2f} table units long, too short for a demonstration "
+                            f"(at least {MIN_DRAWN_STEPS * step:.2f} table units: {MIN_DRAWN_STEPS} steps of {step:g})")
     return resample_path(a[:, :2], step)
 
 
