@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import threading
 import time
 
 import numpy as np
@@ -38,6 +39,7 @@ from imitlang.evaluation.setup import experiment_setup
 from imitlang.io.protocol import Control, ProcessInfo, ProtocolError, StatusMessage, decode
 from imitlang.io.recording import Recorder
 from imitlang.speech.hearing import Hearing
+from imitlang.speech.prototypes import warm_up
 from imitlang.world.ideal_shape import IdealShape
 
 from .bus import ALL_REPLIES, Service, log
@@ -173,6 +175,8 @@ def _ignore(signals) -> None:
 def serve(args) -> int:
     """Run the demonstrator: the whole experiment of one seed; returns the exit code."""
     os.environ.setdefault("RERUN_ANALYTICS", "off")
+    if args.speech != "oracle":  # hearing's libraries loaded while the bus connects and the others come up
+        threading.Thread(target=warm_up, name="warm-up", daemon=True).start()
     recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     code = 0
     previous = {s: signal.signal(s, _interrupt) for s in (signal.SIGINT, signal.SIGTERM)}

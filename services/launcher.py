@@ -173,6 +173,7 @@ class Supervisor:
         self.argv: dict[str, list[str]] = {}
         self.lives: dict[str, int] = {}
         self.pgid: int | None = None
+        self.router_port: int | None = None
 
     def record(self, name: str) -> Path:
         life = self.lives.get(name, 1)
@@ -249,13 +250,16 @@ def start_bus(runner: Supervisor, auth: Path, run_id: str, lifetime: float, grac
     """Start the router on 127.0.0.1 and a free port (and the live viewer, if asked for).
 
     Returns the options every role is started with: the router, the run,
-    the lifetime, the credentials, the grace period, the viewer.
+    the lifetime, the credentials, the grace period, the viewer. The router
+    is not waited for: the roles, started next, connect when it listens
+    (their imports take longer than its start); :func:`router_listens`
+    checks it did.
     """
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     runner.spawn("router", ["--listen", endpoint, "--auth", str(auth), "--lifetime", str(lifetime + 60)],
                  recorded=False)
-    wait_for_port(port, 15.0)
+    runner.router_port = port
     print(f"[launcher] run {run_id}: router on {endpoint}", flush=True)
     common = ["--connect", endpoint, "--run", run_id, "--lifetime", str(lifetime + 30), "--auth", str(auth),
               "--grace", str(grace)]
@@ -265,6 +269,11 @@ def start_bus(runner: Supervisor, auth: Path, run_id: str, lifetime: float, grac
         common += ["--viewer", url]
         print(f"[launcher] streaming live to the Rerun viewer at {url}", flush=True)
     return common
+
+
+def router_listens(runner: Supervisor) -> None:
+    """Wait until the router started by :func:`start_bus` listens (``TimeoutError`` after 15 s)."""
+    wait_for_port(runner.router_port, 15.0)
 
 
 def serve(args) -> int:
@@ -297,9 +306,11 @@ def serve(args) -> int:
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         common = start_bus(runner, auth, run_id, timeout, args.grace, args.viewer, framings_for(args))
+        # the demonstrator first: it has the most to prepare before the others are needed
+        runner.spawn("demonstrator", [*common, "--json", str(results), *_experiment_argv(args)])
         runner.spawn("learner", [*common, "--data-dir", str(data_dir / "learner")])
         runner.spawn("robot", common)
-        runner.spawn("demonstrator", [*common, "--json", str(results), *_experiment_argv(args)])
+        router_listens(runner)
         code = runner.supervise("demonstrator", timeout - (time.monotonic() - started))
         if code is None:
             print(f"[launcher] the run took more than {timeout} s; stopping it", file=sys.stderr, flush=True)
@@ -409,6 +420,7 @@ def teach(args) -> int:
         common = start_bus(runner, auth, run_id, lifetime, args.grace, args.viewer, framings)
         runner.spawn("learner", [*common, "--data-dir", str(data_dir / "learner")])
         runner.spawn("robot", common)
+        router_listens(runner)
         teacher_argv = [*common, "--scenario", str(args.scenario), "--variant", args.variant, "--seed", str(args.seed),
                         "--port", str(args.port), "--session", str(session)]
         if args.url_file:

@@ -56,7 +56,7 @@ from imitlang.learning.demonstration import Demonstration, context_vector
 from imitlang.learning.multitask_learner import Learner, learner_config
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.speech.hearing import DemonstrationSounds
-from imitlang.speech.prototypes import SpeechEncoder, encoder_from_settings
+from imitlang.speech.prototypes import encoder_from_settings, warm_up
 from imitlang.speech.sound import Sound
 
 from .bus import Service
@@ -503,17 +503,11 @@ class LearnerService:
                                  self.policy.in_scene(prediction.neighbours, np.array(state.object_position)))
 
 
-def warm_up_hearing() -> None:
-    """Load what hearing needs (librosa, the compiled DTW's cache) on a thread, while the learner waits for the
-    demonstrator: its first heard demonstration then waits only for the speech prototypes themselves."""
-    rng = np.random.default_rng(0)
-    sounds = [Sound(rng.normal(0.0, 0.1, 4000).astype(np.float32), 16000) for _ in range(3)]
-    SpeechEncoder(k=2).fit(sounds, rng)
-
-
 def serve(args) -> int:
     """Run the learner role until stopped; returns the exit code."""
-    threading.Thread(target=warm_up_hearing, name="warm-up", daemon=True).start()
+    # what hearing needs is loaded while the learner waits for the demonstrator: its first heard demonstration
+    # then waits only for the speech prototypes themselves
+    threading.Thread(target=warm_up, name="warm-up", daemon=True).start()
     recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     deadline = time.monotonic() + args.lifetime
     with Service(ROLE, args.run_id, args.connect, -1, args.auth) as bus:

@@ -208,6 +208,24 @@ class Deployment:
         record = json.loads(self.results.read_text()) if self.results.exists() else None
         return code, record
 
+    def wait_for_episode(self, role: str, episode: int, timeout: float) -> None:
+        """Until ``role``'s status says it runs ``episode``, asked over the bus from this process every 10 ms with
+        the status credentials (as ``imitlang status`` asks, without a process's start per question)."""
+        import zenoh
+
+        from imitlang.io.protocol import Keys, StatusMessage, decode
+        from imitlang.services.bus import client_config
+
+        key = Keys(self.run_id).status(role)
+        deadline = time.monotonic() + timeout
+        with zenoh.open(client_config(self.connect, 10000, str(self.auth), "status")) as session:
+            while time.monotonic() < deadline:
+                for reply in session.get(key, timeout=2.0):
+                    if reply.ok is not None and decode(StatusMessage, reply.ok.payload.to_bytes()).episode == episode:
+                        return
+                time.sleep(0.01)
+        raise AssertionError(f"the {role} was not in episode {episode} within {timeout} s:\n{self.output()[-4000:]}")
+
     def status(self, role: str = "learner", tries: int = 3) -> dict | None:
         """``imitlang status --json`` of a role, with the status credentials; None when it does not answer."""
         for _ in range(tries):

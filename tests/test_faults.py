@@ -58,8 +58,8 @@ def test_learner_killed_after_grouping_and_restarted(tmp_path, scenario_file, un
 def test_robot_killed_mid_episode_and_restarted(tmp_path, scenario_file, undisturbed):
     with Deployment(tmp_path, scenario_file, SEED) as d:
         d.start_all()
-        d.wait_for("demonstrator", "episode 1:", 120)
-        time.sleep(0.5)  # in episode 2 (580 ticks)
+        d.wait_for_episode("robot", 2, 120)
+        time.sleep(0.1)  # in episode 2 (580 ticks)
         d.kill("robot")
         time.sleep(1.0)
         d.start("robot")
@@ -74,8 +74,8 @@ def test_router_stopped_5_s_during_teaching_and_during_reproduction(tmp_path, sc
         d.kill("router")
         time.sleep(5.0)
         d.start("router")
-        d.wait_for("demonstrator", "episode 1:", 120)
-        time.sleep(0.5)
+        d.wait_for_episode("robot", 2, 120)
+        time.sleep(0.1)  # in episode 2 (580 ticks)
         d.kill("router")
         time.sleep(5.0)
         d.start("router")

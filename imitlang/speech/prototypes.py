@@ -47,6 +47,7 @@ from imitlang.numerics.clustering import kmedoids, spectral_clusters
 
 from .dtw import dtw_barycenter, dtw_to_many, pairwise_dtw
 from .mfcc import band_powers, mfcc_trajectory, plp_trajectory
+from .sound import Sound
 
 SOFTMAX_FLOOR = 1e-6
 """Smallest softmax similarity (keeps every component > 0, e.g. for silence)."""
@@ -456,3 +457,11 @@ def encoder_from_settings(settings: dict):
         return _ENCODERS[name](**settings)
     except TypeError as exc:
         raise ValueError(f"speech encoder settings: {exc}") from None
+
+
+def warm_up() -> None:
+    """Load what hearing needs (librosa and the SciPy it imports, the compiled DTW from numba's cache) by learning
+    prototypes of three short noises: a process that will hear calls it on a thread while it waits, so that its
+    first real sounds wait only for their own work."""
+    rng = np.random.default_rng(0)
+    SpeechEncoder(k=2).fit([Sound(rng.normal(0.0, 0.1, 4000).astype(np.float32), 16000) for _ in range(3)], rng)
