@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import pytest
 
 from imitlang.io.protocol import ErrorMessage, ProtocolError, StatusMessage, encode
-from services.bus import Service, is_refusal
+from imitlang.services.bus import Service, is_refusal
 
 
 class _Payload:
@@ -38,7 +38,7 @@ class _Session:
 
 def _service(session) -> Service:
     service = Service.__new__(Service)
-    service.session, service.role = session, "demonstrator"
+    service.session, service.role, service.requests_asked_again = session, "demonstrator", 0
     return service
 
 
@@ -46,7 +46,7 @@ STATUS = StatusMessage(role="learner", pid=1, host="h", state="ready")
 
 
 def test_zenoh_timeout_replies_are_misses_retried_until_answered(capsys, monkeypatch):
-    monkeypatch.setattr("services.bus.time.sleep", lambda s: None)
+    monkeypatch.setattr("imitlang.services.bus.time.sleep", lambda s: None)
     session = _Session([_err(b"Timeout")], [_err(b"Timeout")], [_ok(STATUS)])
     assert _service(session).request("imitlang/r/learner/status", None, StatusMessage, timeout=1.0) == STATUS
     assert session.gets == 3
@@ -55,7 +55,7 @@ def test_zenoh_timeout_replies_are_misses_retried_until_answered(capsys, monkeyp
 
 
 def test_a_refusal_ends_the_request_with_its_problem(monkeypatch):
-    monkeypatch.setattr("services.bus.time.sleep", lambda s: None)
+    monkeypatch.setattr("imitlang.services.bus.time.sleep", lambda s: None)
     refusal = encode(ErrorMessage(role="learner", key="k", problem="a different demonstration under the id"))
     session = _Session([_err(refusal)], [_ok(STATUS)])
     with pytest.raises(ProtocolError, match="refused: .*a different demonstration"):
@@ -64,9 +64,9 @@ def test_a_refusal_ends_the_request_with_its_problem(monkeypatch):
 
 
 def test_timeouts_until_the_deadline_give_a_timeout_error(monkeypatch):
-    monkeypatch.setattr("services.bus.time.sleep", lambda s: None)
+    monkeypatch.setattr("imitlang.services.bus.time.sleep", lambda s: None)
     clock = iter(range(0, 1000, 5))
-    monkeypatch.setattr("services.bus.time.monotonic", lambda: next(clock))
+    monkeypatch.setattr("imitlang.services.bus.time.monotonic", lambda: next(clock))
     session = _Session(*[[_err(b"Timeout")]] * 50)
     with pytest.raises(TimeoutError, match="within 30 s"):
         _service(session).request("k", None, StatusMessage, timeout=5.0, deadline=30.0)

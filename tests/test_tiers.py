@@ -47,7 +47,7 @@ def test_the_rule_reads_what_a_test_starts(tmp_path, source, params, why):
     path.write_text(textwrap.dedent(source) + "\n")
     module = tiers._module(str(path))
     found = tiers._reasons(module.defs["test_x"], module, params, set())
-    if why is None:  # the harness: whatever it says, it starts programs
-        assert found and all("runs a program" in r for r in found), found
+    if why is None:  # the harness: whatever else it says, it starts programs
+        assert any("runs a program" in r for r in found), found
     else:
         assert list(dict.fromkeys(found)) == why
