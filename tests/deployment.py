@@ -58,6 +58,17 @@ class CpuHogs:
             p.wait(10)
 
 
+def tiny_scenario():
+    """paper2010's first two tasks, three demonstrations each, one short scene each: the role handlers' lesson."""
+    from imitlang.world.scenario import Scenario, load_scenario
+
+    data = json.loads(load_scenario("paper2010").to_json())
+    data.update(name="tiny", reproduction_scenes_per_task=1, reproduction_ticks=60, tasks=data["tasks"][:2])
+    for task in data["tasks"]:
+        task["demonstrations"] = 3
+    return Scenario.model_validate(data)
+
+
 def short_scenario(folder: Path) -> Path:
     """paper2010 with one reproduction scene per task (five episodes), as a scenario file."""
     from imitlang.world.scenario import load_scenario

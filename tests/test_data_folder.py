@@ -19,7 +19,7 @@ import json
 import time
 
 import pytest
-from deployment import Deployment, same_results
+from deployment import Deployment, same_results, tiny_scenario
 
 from imitlang.evaluation.dataset import make_demonstrations
 from imitlang.evaluation.oracle import OracleHearing
@@ -32,7 +32,6 @@ from imitlang.services.learner import LearnerService
 from imitlang.services.local_bus import LocalBus
 from imitlang.services.remote_roles import lesson_messages
 from imitlang.services.store import MANIFEST, TeachingStore
-from imitlang.world.scenario import Scenario, load_scenario
 
 DEMOS = [f"demo-{i:03d}" for i in range(5)]
 SOUNDS = ["env-000", "env-001"]
@@ -226,18 +225,10 @@ def test_a_name_taken_in_quarantine_gets_a_suffix_and_writes_go_on_after_a_check
 # --- the learner restored from a damaged folder ------------------------------------------------------------------
 
 
-def _tiny() -> Scenario:
-    data = json.loads(load_scenario("paper2010").to_json())
-    data.update(name="tiny", reproduction_scenes_per_task=1, reproduction_ticks=60, tasks=data["tasks"][:2])
-    for task in data["tasks"]:
-        task["demonstrations"] = 3
-    return Scenario.model_validate(data)
-
-
 @pytest.fixture(scope="module")
 def lesson():
     """(setup, demonstration messages) of a small lesson: two tasks of paper2010, three demonstrations each."""
-    scenario = _tiny()
+    scenario = tiny_scenario()
     hearing = OracleHearing(scenario.trigger_words)
     demos, _ = make_demonstrations(scenario, hearing, SeedStreams.from_seed(0))
     setup, _, messages = lesson_messages(Lesson(0, learner_config("default"), demos, None, 2), hearing)
@@ -340,18 +331,24 @@ def test_labels_that_learning_again_does_not_give_drop_the_grouping_with_a_warni
 # --- real processes ------------------------------------------------------------
 
 
+def _truncated_while_down(d: Deployment, folder, after: tuple[str, str], which: int):
+    """Start the run; once ``after`` (role, line) is seen, kill the learner, cut its ``which``-th stored
+    demonstration to 100 bytes and start it again. The file and what it held."""
+    d.start_all()
+    d.wait_for(*after, 120)
+    d.kill("learner")
+    damaged = sorted((folder / "learner" / "demos").glob("*.json"))[which]
+    whole = damaged.read_bytes()
+    damaged.write_bytes(whole[:100])
+    time.sleep(1.0)
+    d.start("learner")
+    return damaged, whole
+
+
 def test_a_demonstration_truncated_while_the_learner_was_down_is_resent_and_the_run_equals_the_undisturbed_one(
         tmp_path, scenario_file, undisturbed):
     with Deployment(tmp_path, scenario_file, 0) as d:
-        d.start_all()
-        d.wait_for("learner", "(5 of 20)", 90)
-        d.kill("learner")
-        demos = tmp_path / "learner" / "demos"
-        damaged = sorted(demos.glob("*.json"))[0]
-        whole = damaged.read_bytes()
-        damaged.write_bytes(whole[:100])
-        time.sleep(1.0)
-        d.start("learner")
+        damaged, whole = _truncated_while_down(d, tmp_path, ("learner", "(5 of 20)"), 0)
         d.wait_for("learner", "restored from", 60)
         code, record = d.finish()
         assert code == 0, d.output()[-4000:]
@@ -364,13 +361,7 @@ def test_a_demonstration_truncated_while_the_learner_was_down_is_resent_and_the_
 def test_a_demonstration_damaged_after_grouping_is_resent_the_learner_groups_again_and_the_run_equals_the_undisturbed(
         tmp_path, scenario_file, undisturbed):
     with Deployment(tmp_path, scenario_file, 0) as d:
-        d.start_all()
-        d.wait_for("demonstrator", "episode 0:", 120)
-        d.kill("learner")
-        damaged = sorted((tmp_path / "learner" / "demos").glob("*.json"))[3]
-        damaged.write_bytes(damaged.read_bytes()[:100])
-        time.sleep(1.0)
-        d.start("learner")
+        _truncated_while_down(d, tmp_path, ("demonstrator", "episode 0:"), 3)
         code, record = d.finish()
         assert code == 0, d.output()[-4000:]
         assert record["status"] == "complete" and same_results(record, undisturbed) == [], d.output()[-4000:]

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from deployment import ENV, ROOT, Deployment, pids_matching, same_results
 
 SEED = 0
@@ -89,27 +90,19 @@ def _paused(deployment: Deployment, role: str, seconds: float) -> None:
     deployment.signal(role, signal.SIGCONT)
 
 
-def test_learner_paused_12_s_while_taught_and_robot_25_s_while_reproducing(tmp_path, scenario_file, undisturbed):
+@pytest.mark.parametrize("taught, reproducing", [(("learner", 12.0), ("robot", 25.0)),
+                                                  (("learner", 25.0), ("learner", 12.0))],
+                         ids=["learner 12 s taught, robot 25 s reproducing", "learner 25 s taught, 12 s reproducing"])
+def test_a_role_paused_shorter_than_the_grace_changes_nothing(tmp_path, scenario_file, undisturbed, taught,
+                                                              reproducing):
     with Deployment(tmp_path, scenario_file, SEED, grace=30.0) as d:
         d.start_all()
         d.wait_for("learner", "(3 of 20)", 90)
-        _paused(d, "learner", 12.0)
-        d.wait_for("demonstrator", "episode 0:", 120)
-        time.sleep(0.3)
-        _paused(d, "robot", 25.0)
-        complete_and_equal(d, undisturbed)
-
-
-def test_learner_paused_25_s_while_taught_and_12_s_while_reproducing(tmp_path, scenario_file, undisturbed):
-    with Deployment(tmp_path, scenario_file, SEED, grace=30.0) as d:
-        d.start_all()
-        d.wait_for("learner", "(3 of 20)", 90)
-        _paused(d, "learner", 25.0)
-        d.wait_for("demonstrator", "episode 0:", 120)
-        time.sleep(0.3)
-        _paused(d, "learner", 12.0)
+        _paused(d, *taught)
+        d.wait_for_episode("robot", 1, 120)
+        _paused(d, *reproducing)
         record = complete_and_equal(d, undisturbed)
-        assert record["requests_asked_again"] >= 1  # the demonstration sent during the pause was asked again
+        assert record["requests_asked_again"] >= 1  # what was sent during the pauses was asked again
 
 
 def test_a_fault_longer_than_the_grace_ends_the_run_and_keeps_the_finished_episodes(tmp_path, scenario_file,
@@ -183,32 +176,28 @@ def test_no_process_outlives_a_launcher_killed_with_sigkill(tmp_path, scenario_f
     assert _pids_of_run("orphans") == []
 
 
-def test_sigint_of_imitlang_run_writes_the_finished_episodes_and_removes_the_parts(tmp_path, scenario_file,
-                                                                                     undisturbed):
-    run = Launched(tmp_path, scenario_file, "interrupted")
-    run.read_until("episode 0:", 120)
-    run.proc.send_signal(signal.SIGINT)
+def _interrupted(folder, scenario_file, run_id: str, after: str, signum: signal.Signals) -> dict:
+    """``imitlang run`` sent ``signum`` once it printed ``after``: its results, checked for what every interrupted
+    run leaves (exit 130, ``status: interrupted`` naming the signal, no parts folder, no process)."""
+    run = Launched(folder, scenario_file, run_id)
+    run.read_until(after, 120)
+    run.proc.send_signal(signum)
     output = run.rest(60)
     assert run.proc.returncode == 130, output[-4000:]
-    record = json.loads((tmp_path / "interrupted.json").read_text())
-    assert record["status"] == "interrupted" and record["reason"] == "interrupted by SIGINT"
-    finished = record["episodes"]
+    record = json.loads((folder / f"{run_id}.json").read_text())
+    assert record["status"] == "interrupted" and record["reason"] == f"interrupted by {signum.name}"
+    assert not (folder / f"{run_id}.parts").exists() and not (folder / f"{run_id}.data" / "auth").exists()
+    assert _pids_of_run(run_id) == []
+    return record
+
+
+def test_sigint_of_imitlang_run_writes_the_finished_episodes_and_removes_the_parts(tmp_path, scenario_file,
+                                                                                     undisturbed):
+    finished = _interrupted(tmp_path, scenario_file, "interrupted", "episode 0:", signal.SIGINT)["episodes"]
     assert len(finished) >= 1
     assert [(e["selected_task"], e["ticks"]) for e in finished] == [
         (e["selected_task"], e["ticks"]) for e in undisturbed["episodes"][:len(finished)]]
-    assert not (tmp_path / "interrupted.parts").exists()
-    assert not (tmp_path / "interrupted.data" / "auth").exists()
-    assert _pids_of_run("interrupted") == []
 
 
 def test_sigterm_of_imitlang_run_while_teaching_says_interrupted(tmp_path, scenario_file):
-    run = Launched(tmp_path, scenario_file, "terminated")
-    run.read_until("(3 of 20)", 120)
-    run.proc.send_signal(signal.SIGTERM)
-    output = run.rest(60)
-    assert run.proc.returncode == 130, output[-4000:]
-    record = json.loads((tmp_path / "terminated.json").read_text())
-    assert record["status"] == "interrupted" and record["reason"] == "interrupted by SIGTERM"
-    assert record["episodes"] == []
-    assert not (tmp_path / "terminated.parts").exists()
-    assert _pids_of_run("terminated") == []
+    assert _interrupted(tmp_path, scenario_file, "terminated", "(3 of 20)", signal.SIGTERM)["episodes"] == []

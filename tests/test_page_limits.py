@@ -140,6 +140,16 @@ def partial_request(port: int) -> bytes:
     return f"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n".encode()
 
 
+def posted(port: int, claimed_length: int, body_start: bytes) -> tuple[socket.socket, float]:
+    """A connection that sends a demonstration's headers with the token, claiming ``claimed_length`` bytes of body,
+    and then ``body_start`` only; the socket and when it was opened."""
+    s = socket.create_connection(("127.0.0.1", port), timeout=10)
+    start = time.monotonic()
+    s.sendall(f"POST /api/demonstration HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nX-Imitlang-Token: {TOKEN}\r\n"
+              f"Content-Type: application/json\r\nContent-Length: {claimed_length}\r\n\r\n".encode() + body_start)
+    return s, start
+
+
 def idle_connections(port: int, n: int, send: bytes = b"") -> list[socket.socket]:
     """``n`` connections to the page, each sending ``send`` and then nothing."""
     socks = []
@@ -228,10 +238,7 @@ def test_after_an_answer_the_next_requests_headers_are_bounded_too(serve):
 
 def test_a_body_slower_than_the_body_timeout_is_a_408_and_its_connection_is_closed(serve):
     page = serve()
-    s = socket.create_connection(("127.0.0.1", page.port), timeout=10)
-    start = time.monotonic()
-    s.sendall(f"POST /api/demonstration HTTP/1.1\r\nHost: 127.0.0.1:{page.port}\r\nX-Imitlang-Token: {TOKEN}\r\n"
-              "Content-Type: application/json\r\nContent-Length: 100000\r\n\r\n{\"said\": \"".encode())
+    s, start = posted(page.port, 100_000, b'{"said": "')
     s.setblocking(False)
     received, ended = b"", None
     selector = selectors.DefaultSelector()
@@ -337,10 +344,7 @@ def test_a_drawing_1e9_long_is_a_400_naming_the_field_and_the_maximum_with_no_la
 
 def test_a_claimed_length_of_1e9_bytes_is_a_413_before_any_byte_is_read(serve):
     page = serve()
-    s = socket.create_connection(("127.0.0.1", page.port), timeout=10)
-    start = time.monotonic()
-    s.sendall(f"POST /api/demonstration HTTP/1.1\r\nHost: 127.0.0.1:{page.port}\r\nX-Imitlang-Token: {TOKEN}\r\n"
-              "Content-Type: application/json\r\nContent-Length: 1000000000\r\n\r\n{}".encode())
+    s, start = posted(page.port, 1_000_000_000, b"{}")
     received = b""
     while not received.endswith(b"}"):
         data = s.recv(65536)

@@ -11,11 +11,11 @@ paper2010, three demonstrations each, one short scene each.
 
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
 import pytest
+from deployment import tiny_scenario
 
 from imitlang.evaluation.dataset import make_demonstrations, make_scenes
 from imitlang.evaluation.oracle import OracleHearing
@@ -44,20 +44,11 @@ from imitlang.services.remote_roles import episode_setup, lesson_messages, scene
 from imitlang.services.robot import RobotService
 from imitlang.services.store import TeachingStore
 from imitlang.world.ideal_shape import IdealShape
-from imitlang.world.scenario import Scenario, load_scenario
 
 SEED = 0
 
 
-def _tiny() -> Scenario:
-    data = json.loads(load_scenario("paper2010").to_json())
-    data.update(name="tiny", reproduction_scenes_per_task=1, reproduction_ticks=60, tasks=data["tasks"][:2])
-    for task in data["tasks"]:
-        task["demonstrations"] = 3
-    return Scenario.model_validate(data)
-
-
-SCENARIO = _tiny()
+SCENARIO = tiny_scenario()
 HEARING = OracleHearing(SCENARIO.trigger_words)
 
 
