@@ -41,9 +41,11 @@ from imitlang.evaluation.records import FailedRun, RunRecord, read_json, write_j
 from imitlang.evaluation.results import ORACLE_NOTE, print_episodes, print_results
 from imitlang.evaluation.setup import experiment_setup
 from imitlang.io.recording import save_blueprint, send_blueprint
+from imitlang.io.teaching import kept_settings
 from imitlang.learning.multitask_learner import learner_config
 from imitlang.world.scenario import builtin_scenarios, load_scenario
 
+from .role_options import DEFAULT_TEACH_OUT
 from .security import write_credentials
 
 ROLES = ("learner", "robot", "demonstrator")
@@ -380,6 +382,59 @@ def framings_for(args) -> tuple[str, ...]:
     return tuple(f.name for f in learner_config(args.variant).grouping.framings)
 
 
+def resumed_folder(args) -> Path | None:
+    """The data folder that ``--resume`` names (None without it), ``--out`` and ``--run-id`` set from it.
+
+    ``--resume OUT/<run-id>.data`` stands for ``--out OUT --run-id <run-id>``;
+    either given as well must say the same (``ValueError`` naming it).
+    """
+    if args.resume is None:
+        args.out = args.out or DEFAULT_TEACH_OUT
+        return None
+    folder = Path(args.resume).resolve()
+    run_id = folder.name[: -len(".data")]
+    if args.run_id not in (None, run_id):
+        raise ValueError(f"--run-id {args.run_id}: --resume {args.resume} is the session {run_id!r}")
+    if args.out is not None and Path(args.out).resolve() != folder.parent:
+        raise ValueError(f"--out {args.out}: the session of --resume {args.resume} is in {folder.parent}")
+    args.out, args.run_id = str(folder.parent), run_id
+    return folder
+
+
+def check_resumed(args, scenario, folder: Path) -> None:
+    """Refuse to take a session up with another scenario, variant or seed than it was taught with (``ValueError``).
+
+    What the teacher kept cannot be read: nothing is checked here, and the
+    teacher names the file when it starts.
+    """
+    try:
+        kept = kept_settings(folder / "teacher")
+    except (OSError, ValueError):
+        return
+    for option, given, taught in (("--scenario", scenario.name, kept.get("scenario")),
+                                  ("--variant", args.variant, kept.get("variant")),
+                                  ("--seed", args.seed, kept.get("seed"))):
+        if taught is not None and given != taught:
+            raise ValueError(f"{option} {given}: the session of --resume {args.resume} was taught with {option} "
+                             f"{taught}; give the same to take it up")
+
+
+def keep_earlier_recordings(parts_dir: Path, rrd: Path) -> None:
+    """Before a session is taken up: its earlier recordings renamed ``earlier-<n>-...`` among the parts.
+
+    Each process writes its recording under its own name (``learner.rrd``);
+    a crashed session left its parts unmerged, and a finished one left
+    ``<run-id>.rrd``. Renamed, they are not overwritten, and the merge at the
+    end puts every life of the session in one recording.
+    """
+    parts_dir.mkdir(parents=True, exist_ok=True)
+    (parts_dir / "blueprint.rrd").unlink(missing_ok=True)  # saved again at the end
+    life = next(n for n in range(1, 10_000) if not any(parts_dir.glob(f"earlier-{n}-*")))
+    earlier = [p for p in parts_dir.glob("*.rrd") if not p.name.startswith("earlier-")]
+    for path in earlier + ([rrd] if rrd.exists() else []):
+        os.replace(path, parts_dir / f"earlier-{life}-{path.name}")
+
+
 def teach(args) -> int:
     """``imitlang teach``: a router, the learner, the robot and the teacher's page; returns the exit code.
 
@@ -387,11 +442,18 @@ def teach(args) -> int:
     launcher is interrupted (Ctrl-C, SIGTERM), which the teacher is told
     with SIGTERM so that it ends as from the page: it writes the session's
     data set (``DIR/<run-id>.session.zip``) and tells the others to stop;
-    the recordings are then merged into ``DIR/<run-id>.rrd``.
+    the recordings are then merged into ``DIR/<run-id>.rrd``. The learner
+    keeps what it holds in ``DIR/<run-id>.data/learner`` and the teacher its
+    session in ``DIR/<run-id>.data/teacher``; ``--resume DIR/<run-id>.data``
+    starts again on both folders, as they are (:func:`resumed_folder`), and
+    the teacher takes the session up.
     """
     os.environ["RERUN_ANALYTICS"] = "off"
+    resumed = resumed_folder(args)
     resolve_paths(args)
-    load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario)
+    if resumed is not None:
+        check_resumed(args, scenario, resumed)
     framings = framings_for(args)
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port must be 0 (any free port) to 65535, not {args.port}")
@@ -406,12 +468,16 @@ def teach(args) -> int:
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     parts_dir, data_dir = out_dir / f"{run_id}.parts", out_dir / f"{run_id}.data"
-    for folder in (parts_dir, data_dir):
-        shutil.rmtree(folder, ignore_errors=True)
-    parts_dir.mkdir()
+    rrd, session = out_dir / f"{run_id}.rrd", out_dir / f"{run_id}.session.zip"
+    if resumed is None:
+        for folder in (parts_dir, data_dir):
+            shutil.rmtree(folder, ignore_errors=True)
+        parts_dir.mkdir()
+    else:
+        keep_earlier_recordings(parts_dir, rrd)
+        print(f"[launcher] taking up the session in {data_dir}", flush=True)
     auth = data_dir / "auth"
     write_credentials(auth)
-    rrd, session = out_dir / f"{run_id}.rrd", out_dir / f"{run_id}.session.zip"
     env = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONUNBUFFERED": "1"}
     runner = Supervisor(env, None, parts_dir)
     lifetime = float(args.timeout)
@@ -422,7 +488,7 @@ def teach(args) -> int:
         runner.spawn("robot", common)
         router_listens(runner)
         teacher_argv = [*common, "--scenario", str(args.scenario), "--variant", args.variant, "--seed", str(args.seed),
-                        "--port", str(args.port), "--session", str(session)]
+                        "--port", str(args.port), "--session", str(session), "--data-dir", str(data_dir / "teacher")]
         if args.url_file:
             teacher_argv += ["--url-file", str(Path(args.url_file).resolve())]
         runner.spawn("teacher", teacher_argv, recorded=False)
@@ -456,4 +522,7 @@ def teach(args) -> int:
         runner.kill_all()
         shutil.rmtree(auth, ignore_errors=True)
     print(f"\nwrote {rrd} (view it with: rerun {rrd})" + (f" and {session}" if session.exists() else ""), flush=True)
+    if code != 0:
+        print(f"[launcher] the teacher ended with status {code}; take the session up again with: imitlang teach "
+              f"--resume {data_dir}", file=sys.stderr, flush=True)
     return 0 if code == 0 else 1

@@ -7,6 +7,7 @@ Each role's options are declared once, here, and used by ``imitlang
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from imitlang.evaluation.options import (
     add_experiment_options,
@@ -24,6 +25,8 @@ __all__ = ["add_role_options", "add_router_options", "add_learner_options", "add
            "add_teacher_options", "add_teach_options"]
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: Where ``imitlang teach`` writes, when neither ``--out`` nor ``--resume`` says.
+DEFAULT_TEACH_OUT = "recordings"
 #: Seconds a role may be missing before the others count it as gone (``--grace``).
 DEFAULT_GRACE = 30.0
 
@@ -146,13 +149,48 @@ def add_teacher_options(parser: argparse.ArgumentParser) -> None:
     _add_teaching_options(parser)
     parser.add_argument("--session", default=None, metavar="FILE",
                         help="write the session's data set here (a zip) when teaching ends")
+    parser.add_argument("--data-dir", type=output_folder, default=None, metavar="DIR",
+                        help="keep the session here as it is taught; take it up again on start")
+
+
+def teaching_data_folder(text: str) -> str:
+    """An argparse type: the data folder of an earlier ``imitlang teach``, ``OUT/<run-id>.data``, holding a session.
+
+    Its ``teacher/`` folder must hold something (the teacher writes it from
+    the environment sounds on). The ``--out`` folder that holds it is
+    refused, naming the data folders in it that hold a session.
+    """
+    path = Path(text).expanduser()
+    if not text or not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a folder")
+    try:
+        holds = (path / "teacher").is_dir() and any((path / "teacher").iterdir())
+        inside = sorted(str(p) for p in path.glob("*.data") if (p / "teacher").is_dir())
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r} cannot be read ({exc.strerror})") from None
+    if not holds and inside:
+        raise argparse.ArgumentTypeError(f"{text!r} is an output folder: name the session's data folder in it, "
+                                         f"{' or '.join(inside[:3])}{' or ...' if len(inside) > 3 else ''}")
+    if not holds:
+        raise argparse.ArgumentTypeError(f"{text!r} holds no teaching session (no teacher/ folder of "
+                                         "'imitlang teach' in it)")
+    name = path.resolve().name
+    if not name.endswith(".data"):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a <run-id>.data folder of 'imitlang teach'")
+    run_id(name[: -len(".data")])
+    return text
 
 
 def add_teach_options(parser: argparse.ArgumentParser) -> None:
     _add_teaching_options(parser)
-    parser.add_argument("--out", type=output_folder, default="recordings",
-                        help="folder of <run-id>.rrd and <run-id>.session.zip (default %(default)s)")
-    parser.add_argument("--run-id", type=run_id, default=None, help="default: teach-<date>-<time>")
+    parser.add_argument("--out", type=output_folder, default=None,
+                        help=f"folder of <run-id>.rrd and <run-id>.session.zip (default {DEFAULT_TEACH_OUT}; "
+                             "with --resume, the data folder's)")
+    parser.add_argument("--run-id", type=run_id, default=None,
+                        help="default: teach-<date>-<time> (with --resume, the data folder's)")
+    parser.add_argument("--resume", type=teaching_data_folder, default=None, metavar="DIR",
+                        help="take up the session of an earlier 'imitlang teach' whose teacher stopped, from its data "
+                             "folder OUT/<run-id>.data: the same demonstrations, tasks and episodes")
     parser.add_argument("--timeout", type=seconds, default=12 * 3600.0,
                         help="stop after this many seconds (default 12 h)")
     parser.add_argument("--grace", type=seconds, default=DEFAULT_GRACE,

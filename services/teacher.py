@@ -31,6 +31,20 @@ missing or of the wrong kind, an empty drawing, a sound too long, a broken
 upload, a refusal by the learner) is a 400 with the reason in one line, and
 nothing is kept of it.
 
+With ``--data-dir DIR`` (``imitlang teach`` gives it
+``<run-id>.data/teacher``) the teacher keeps its session there as it goes,
+each file whole or not at all: the environment sounds and each
+demonstration as the person gave them (:class:`TeachingSession`'s files),
+``session.json`` (the settings, whether the learner has its setup, the
+demonstrations sent, the teacher's lives), ``learned.json`` (the learner's
+last grouping and the numbers the pages show its tasks under) and
+``episodes.json`` (each episode with its task, framing, path and end).
+Started again on the same folder (``imitlang teach --resume``) it takes the
+session up (:meth:`Teacher.restore`): a file it cannot read is named in one
+line and left out; then, before any request of a page, it asks the learner
+what it holds, sends only what the learner lacks, and has it group the
+demonstrations restored (:meth:`Teacher.catch_up`).
+
 Another local process, without the token, may still open connections and
 send what it likes; :mod:`imitlang.services.page_limits` bounds what that
 costs the page (issue 24, item 4).
@@ -66,6 +80,7 @@ from imitlang.io.protocol import (
     EpisodeSetup,
     ExperimentSetup,
     Finite,
+    LearnerHoldings,
     LearnRequest,
     LearnResult,
     ProtocolError,
@@ -78,19 +93,25 @@ from imitlang.io.protocol import (
     decode,
 )
 from imitlang.io.teaching import (
+    DEMONSTRATIONS_FOLDER,
+    ENVIRONMENT_FILE,
+    SETTINGS_FILE,
     TaughtDemonstration,
     TeachingError,
     TeachingSession,
     check_on_table,
     check_word,
     drawn_hand,
+    encoder_settings_of,
     environment_of,
+    kept_settings,
     on_table,
     random_hand_start,
     random_object,
     read_wav,
     stable_task_numbers,
     table_of,
+    write_atomic,
 )
 from imitlang.learning.multitask_learner import learner_config
 from imitlang.speech.mfcc import COMMON_RATE
@@ -126,6 +147,12 @@ PROGRESS_EVERY = 5.0
 LONG_WORK = 600.0
 #: Seconds the robot is asked for to stop an episode whose path left the table (it answers at once).
 STOP_DEADLINE = 10.0
+#: The teacher's files in its folder (``--data-dir``), beside the session's own (:class:`TeachingSession`).
+GROUPING_FILE, EPISODES_FILE = "learned.json", "episodes.json"
+#: What an episode's record holds (:meth:`Teacher.reproduce`); a kept one lacking any of it is left out
+#: (:func:`whole_episode`).
+EPISODE_FIELDS = frozenset({"episode", "task", "learner_task", "framing", "hand_start", "object", "path", "ticks",
+                            "ended_by", "left"})
 
 
 # -- what the page sends ----------------------------------------------------------
@@ -216,9 +243,12 @@ class Teacher:
         learner's initial memberships and speech prototypes.
     deadline : float
         Seconds a request to the learner or the robot is tried for.
+    folder : Path, optional
+        Where the session is kept as it goes, and taken up from (:meth:`restore`).
     """
 
-    def __init__(self, bus: Service, scenario, variant: str, seed: int, deadline: float = 60.0) -> None:
+    def __init__(self, bus: Service, scenario, variant: str, seed: int, deadline: float = 60.0,
+                 folder: Path | None = None) -> None:
         self.bus = bus
         self.scenario = scenario
         self.variant = variant
@@ -247,6 +277,10 @@ class Teacher:
         #: Tells every open page an event (set by the page's server; progress while the learner works).
         self.notify: Callable[[dict], None] = lambda event: None
         self._synthesizer = None
+        self.folder = None if folder is None else Path(folder)
+        self.lives = 1  # this teacher's life on its folder: the first, or one more for each restore
+        self.restored = False  # a session was taken up from the folder: the learner is caught up first
+        self.keeping = threading.Lock()  # the folder is written from the relay's thread too
 
     @property
     def learned(self) -> LearnResult | None:
@@ -289,21 +323,24 @@ class Teacher:
         """Send the setup and the environment sounds (the person's words, or the synthesizer's)."""
         if self.ready:
             raise TeachingError("the learner has its environment sounds already")
-        sounds, settings = environment_of(self.scenario, own, self.rng)
-        setup = ExperimentSetup(seed=self.seed, variant=self.variant, n_demonstrations=0, incremental=True,
-                                teaching=True, encoder=settings,
-                                hearing={"kind": "audio", "source": "teaching", "own_voice": bool(own)})
+        sounds, _ = environment_of(self.scenario, own, self.rng)
         self.bus.state = "sending the environment sounds"
-        self.bus.request(self.bus.keys.learner_setup, setup, Ack, deadline=self.deadline)
+        self.bus.request(self.bus.keys.learner_setup, self.setup_message(bool(own)), Ack, deadline=self.deadline)
         for i, s in enumerate(sounds):
-            message = SoundMessage(id=f"env-{i:03d}", index=i, sample_rate=s.sample_rate,
-                                   samples=np.asarray(s.wave, float).tolist())
+            message = sound_message(i, s)
             self.bus.request(self.bus.keys.sound(message.id), message, Ack, deadline=self.deadline)
-        self.session.environment = list(sounds)
+        self.session.environment, self.session.own_voice = list(sounds), bool(own)
         self.ready = True
+        self.keep_environment()
         self.bus.state = "teaching"
         log(ROLE, f"sent the setup and {len(sounds)} environment sounds ({'own voice' if own else 'synthesizer'})")
         return {"environment_sounds": len(sounds), "own_voice": bool(own)}
+
+    def setup_message(self, own_voice: bool) -> ExperimentSetup:
+        """The learner's setup: the same for a session taken up again (nothing in it is drawn)."""
+        return ExperimentSetup(seed=self.seed, variant=self.variant, n_demonstrations=0, incremental=True,
+                               teaching=True, encoder=encoder_settings_of(self.scenario, own_voice),
+                               hearing={"kind": "audio", "source": "teaching", "own_voice": own_voice})
 
     def demonstrate(self, drawn: DemonstrationRequest) -> dict:
         """Send one demonstration and, from the second on, have the learner regroup.
@@ -322,19 +359,25 @@ class Teacher:
         n = len(self.session.demonstrations)
         demo_id = f"demo-{self.sent:03d}"  # never the id of a drawing sent before, even one whose request failed
         self.sent += 1
-        message = DemonstrationMessage.from_arrays(demo_id, n, hand, obj, utterance=Utterance.from_sound(sound))
-        self.bus.request(self.bus.keys.demo(demo_id), message, Ack, deadline=self.deadline,
+        taught = TaughtDemonstration(demo_id, hand, points, obj, sound, drawn.said, word)
+        self.bus.request(self.bus.keys.demo(demo_id), demonstration_message(taught, n), Ack, deadline=self.deadline,
                          on_miss=self.progress(f"demonstration {n + 1} is sent"))
-        self.session.demonstrations.append(TaughtDemonstration(demo_id, hand, points, obj, sound, drawn.said, word))
+        self.session.demonstrations.append(taught)
+        self.keep_demonstration(n)
         log(ROLE, f"demonstration {demo_id}: {len(hand)} samples, {drawn.said}" + (f" ({word})" if word else ""))
         if n + 1 >= 2:
-            self.bus.state = "waiting for the grouping"
-            ids = [d.id for d in self.session.demonstrations]
-            self.learned = self.bus.request(self.bus.keys.learner_learn, LearnRequest(demonstration_ids=ids),
-                                            LearnResult, timeout=PROGRESS_EVERY, deadline=self.deadline + LONG_WORK,
-                                            on_miss=self.progress(f"{n + 1} demonstrations are regrouped"))
-            self.bus.state = "teaching"
+            self.regroup()
         return self.state()
+
+    def regroup(self) -> None:
+        """Have the learner group the session's demonstrations (from its last grouping); keep what it found."""
+        self.bus.state = "waiting for the grouping"
+        ids = [d.id for d in self.session.demonstrations]
+        self.learned = self.bus.request(self.bus.keys.learner_learn, LearnRequest(demonstration_ids=ids),
+                                        LearnResult, timeout=PROGRESS_EVERY, deadline=self.deadline + LONG_WORK,
+                                        on_miss=self.progress(f"{len(ids)} demonstrations are regrouped"))
+        self.keep_grouping()
+        self.bus.state = "teaching"
 
     def progress(self, what: str) -> Callable[[], None]:
         """What a request that waits does between its tries: tell the pages what the learner is doing."""
@@ -382,6 +425,7 @@ class Teacher:
                 self.moving = None
             raise
         self.episode += 1
+        self.keep_episodes()
         log(ROLE, f"episode {episode}: the learner chose task {selection.task} ({selection.framing}), "
                   f"shown as task {task}")
         return {"episode": episode, "task": task, "learner_task": selection.task, "framing": selection.framing,
@@ -472,6 +516,7 @@ class Teacher:
                 record.update(path=[list(p) for p in outcome.path], ticks=outcome.ticks, ended_by=outcome.ended_by)
             left = None if record is None else record["left"]
             self.over(outcome.episode)
+        self.keep_episodes()
         return {"type": "outcome", "episode": outcome.episode, "ticks": outcome.ticks, "ended_by": outcome.ended_by,
                 "path": outcome.path, "left": left}
 
@@ -486,6 +531,229 @@ class Teacher:
 
     def stop(self, reason: str) -> None:
         self.bus.put(self.bus.keys.control, Control(command="stop", reason=reason))
+
+    # -- the session's folder ---------------------------------------------------
+    def _keep(self, name: str, write: Callable[[Path], None]) -> None:
+        """``write(folder)`` under the folder's lock; a disk that refuses it is one line, and teaching goes on."""
+        if self.folder is None:
+            return
+        try:
+            with self.keeping:
+                write(self.folder)
+        except OSError as exc:
+            log(ROLE, f"warning: {self.folder / name} was not written ({exc}); the session goes on without it there")
+
+    def _keep_json(self, name: str, value: dict) -> None:
+        self._keep(name, lambda folder: write_atomic(folder / name, json.dumps(value).encode()))
+
+    def keep_settings(self) -> None:
+        """``session.json``: the settings, whether the learner has its setup, the ids given, this life."""
+        self._keep_json(SETTINGS_FILE, {"scenario": self.scenario.name, "variant": self.variant, "seed": self.seed,
+                                        "ready": self.ready, "sent": self.sent, "lives": self.lives})
+
+    def keep_environment(self) -> None:
+        """The environment sounds, once the learner holds them, and the settings."""
+        self._keep(ENVIRONMENT_FILE, self.session.keep_environment)
+        self.keep_settings()
+
+    def keep_demonstration(self, index: int) -> None:
+        """Demonstration ``index``, once the learner holds it, and the ids given so far."""
+        name = f"{DEMONSTRATIONS_FOLDER}/{self.session.demonstrations[index].id}.npz"
+        self._keep(name, lambda folder: self.session.keep_demonstration(folder, index))
+        self.keep_settings()
+
+    def keep_grouping(self) -> None:
+        """``learned.json``: the learner's last grouping, its ids, and the numbers the pages show its tasks under."""
+        if self.learned is not None:
+            self._keep_json(GROUPING_FILE, {
+                "demonstration_ids": [d.id for d in self.session.demonstrations][:len(self.learned.labels)],
+                "result": self.learned.model_dump(), "labels_shown": self.labels_shown,
+                "numbers_given": sorted(self.numbers_given),
+                "task_numbers": [[task, shown] for task, shown in self.task_numbers.items()]})
+
+    def keep_episodes(self) -> None:
+        """``episodes.json``: every episode asked for, with its path so far and its end, and the next number."""
+        with self.lock:
+            kept = {"next": self.episode, "episodes": [{**e, "path": list(e["path"])} for e in self.episodes]}
+        self._keep_json(EPISODES_FILE, kept)
+
+    def restore(self) -> bool:
+        """Take up the session kept in the folder; whether there was one.
+
+        What cannot be read is named in one line and left out, and the
+        session goes on from the rest: a demonstration not read is not
+        shown (the learner may hold it; it is not in a grouping asked for
+        again), a grouping that does not match the demonstrations read is
+        asked for again, an episode not read is not listed. An episode that
+        was under way ends as "interrupted" (the robot's outcome, should it
+        still come, replaces that). Draws from a stream of its own life
+        (placements, silences), and gives each later drawing an id after
+        every one given before (:attr:`sent`).
+        """
+        if self.folder is None or not self.folder.is_dir() or not any(self.folder.iterdir()):
+            return False
+        self.session, problems = TeachingSession.restore(self.folder, self.scenario.noise.step)
+        settings = self._read(SETTINGS_FILE, kept_settings, problems)
+        ids = [d.id for d in self.session.demonstrations]
+        if settings is None and SETTINGS_FILE not in problems:
+            problems[SETTINGS_FILE] = "it is missing"
+        self._check_settings(settings or {})
+        settings = settings or {}
+        # the environment is kept once the learner holds it: without settings, it says whether the learner was set up
+        self.ready = settings["ready"] is True if "ready" in settings else bool(self.session.environment)
+        self.lives = _count(settings.get("lives")) + 1
+        self.sent = max(_count(settings.get("sent")), next_number(ids))
+        self.rng = np.random.default_rng([self.seed, 7, self.lives])
+        grouping = self._read(GROUPING_FILE, _json_in(GROUPING_FILE), problems)
+        if grouping is not None:
+            self._take_up_grouping(grouping, ids, problems)
+        episodes = self._read(EPISODES_FILE, _json_in(EPISODES_FILE), problems)
+        if episodes is not None:
+            self._take_up_episodes(episodes, problems)
+        for name, why in problems.items():
+            log(ROLE, f"resuming: {self.folder / name} cannot be taken up ({why}); the session goes on without it")
+        self.restored = True
+        self.keep_settings()
+        log(ROLE, f"took up the session in {self.folder} (life {self.lives}): {len(ids)} demonstrations, "
+                  f"{len(self.episodes)} episodes, {'grouped' if self.learned else 'not grouped'}")
+        return True
+
+    def _check_settings(self, settings: dict) -> None:
+        """Say in one line a setting the session was kept with that is not this teacher's (``imitlang teach
+        --resume`` refuses it before anything starts; a teacher started by hand goes on with its own)."""
+        given = {"scenario": self.scenario.name, "variant": self.variant, "seed": self.seed}
+        differ = [f"{k} {settings[k]!r}, not {v!r}" for k, v in given.items() if k in settings and settings[k] != v]
+        if differ:
+            log(ROLE, f"warning: the session in {self.folder} was taught with {'; '.join(differ)}; "
+                      "it goes on with this teacher's")
+
+    def _read(self, name: str, read, problems: dict) -> dict | None:
+        """``read(folder)`` of a file that is there, or None; what goes wrong is kept in ``problems``."""
+        if not (self.folder / name).exists():
+            return None
+        try:
+            value = read(self.folder)
+            if not isinstance(value, dict):
+                raise ValueError(f"a JSON {type(value).__name__}, not an object")
+            return value
+        except Exception as exc:  # noqa: BLE001 - whatever the file holds, the teacher comes up
+            problems[name] = f"{type(exc).__name__}: {exc}"
+            return None
+
+    def _take_up_grouping(self, kept: dict, ids: list[str], problems: dict) -> None:
+        """The grouping kept, if it is of the first demonstrations read, with the numbers the pages showed."""
+        try:
+            result = LearnResult.model_validate(kept["result"])
+            grouped, shown = list(kept["demonstration_ids"]), [int(n) for n in kept["labels_shown"]]
+            numbers = {int(task): int(number) for task, number in kept["task_numbers"]}
+            if grouped != ids[:len(grouped)] or not len(shown) == len(grouped) == len(result.labels):
+                raise ValueError(f"it groups {', '.join(grouped[:5])}, not the first of the demonstrations read")
+            if set(result.labels) - set(numbers):
+                raise ValueError("a task of the grouping has no number to be shown under")
+            given = {int(n) for n in kept["numbers_given"]}
+        except Exception as exc:  # noqa: BLE001 - a grouping not taken up is asked for again
+            problems[GROUPING_FILE] = f"{type(exc).__name__}: {exc}"
+            return
+        self._learned, self.labels_shown, self.task_numbers = result, shown, numbers
+        self.numbers_given = given | set(numbers.values()) | set(shown)
+
+    def _take_up_episodes(self, kept: dict, problems: dict) -> None:
+        """The episodes kept that are whole (:func:`whole_episode`); the next episode's number."""
+        records = kept.get("episodes")
+        if not isinstance(records, list):
+            problems[EPISODES_FILE] = "it lists no episodes"
+            return
+        whole = [e for e in records if whole_episode(e)]
+        if len(whole) < len(records):
+            problems[EPISODES_FILE] = f"{len(records) - len(whole)} of its {len(records)} episodes are not whole"
+        for record in whole:
+            if record["ended_by"] is None:
+                record.update(ended_by="interrupted", ticks=len(record["path"]))
+        self.episodes = whole
+        self.episode = max([_count(kept.get("next"))] + [e["episode"] + 1 for e in whole])
+
+    def catch_up(self) -> None:
+        """After :meth:`restore`: give the learner what it does not hold, and take its grouping of the session.
+
+        The learner takes up its own data folder when it starts; what it
+        holds (``learner/holds``) is not sent again (the setup, each sound,
+        each demonstration), and a later drawing's id comes after every
+        demonstration it holds. The grouping of the demonstrations restored
+        is then asked for: a learner that holds it answers at once, one that
+        set it aside groups again, and the pages keep their task numbers
+        (:attr:`learned`). A learner that does not answer is said in one
+        line; each later request then says so itself.
+        """
+        self.bus.state = "taking the session up again"
+        try:
+            holds = self.bus.request(self.bus.keys.learner_holds, None, LearnerHoldings, deadline=self.deadline)
+            self.sent = max(self.sent, next_number(holds.demonstration_ids))
+            if self.ready:
+                self.resend(holds)
+            if len(self.session.demonstrations) >= 2:
+                self.regroup()
+        except (TimeoutError, ProtocolError) as exc:
+            log(ROLE, f"resuming: the learner was not caught up with the session ({exc})")
+        self.keep_settings()
+        self.bus.state = "teaching" if self.ready else "waiting for the person"
+
+    def resend(self, holds: LearnerHoldings) -> None:
+        """Send the learner the setup, environment sounds and demonstrations of the session that it does not hold."""
+        keys, sent = self.bus.keys, 0
+        if not holds.setup:
+            self.bus.request(keys.learner_setup, self.setup_message(self.session.own_voice), Ack,
+                             deadline=self.deadline)
+            sent += 1
+        for i, sound in enumerate(self.session.environment):
+            message = sound_message(i, sound)
+            if message.id not in holds.sound_ids:
+                self.bus.request(keys.sound(message.id), message, Ack, deadline=self.deadline)
+                sent += 1
+        for n, taught in enumerate(self.session.demonstrations):
+            if taught.id not in holds.demonstration_ids:
+                self.bus.request(keys.demo(taught.id), demonstration_message(taught, n), Ack, deadline=self.deadline,
+                                 on_miss=self.progress(f"demonstration {n + 1} is sent again"))
+                sent += 1
+        log(ROLE, f"resuming: the learner held {len(holds.demonstration_ids)} demonstrations; sent it {sent} messages "
+                  "it lacked")
+
+
+def sound_message(index: int, sound: Sound) -> SoundMessage:
+    """Environment sound ``index`` as the learner is sent it."""
+    return SoundMessage(id=f"env-{index:03d}", index=index, sample_rate=sound.sample_rate,
+                        samples=np.asarray(sound.wave, float).tolist())
+
+
+def demonstration_message(taught: TaughtDemonstration, index: int) -> DemonstrationMessage:
+    """A taught demonstration as the learner is sent it, the ``index``-th of the session."""
+    return DemonstrationMessage.from_arrays(taught.id, index, taught.hand, taught.object_position,
+                                            utterance=Utterance.from_sound(taught.sound))
+
+
+def next_number(ids) -> int:
+    """The number after the highest of the ids ``demo-<n>`` (0 for none): a later drawing's id is new."""
+    numbers = [int(i[len("demo-"):]) for i in ids if i.startswith("demo-") and i[len("demo-"):].isdigit()]
+    return max(numbers, default=-1) + 1
+
+
+def _json_in(name: str) -> Callable[[Path], object]:
+    """A reader of the JSON file ``name`` of a folder."""
+    return lambda folder: json.loads((folder / name).read_bytes())
+
+
+def whole_episode(record) -> bool:
+    """Whether a kept episode holds every field of one (:data:`EPISODE_FIELDS`), its number, task and path as made."""
+    if not (isinstance(record, dict) and EPISODE_FIELDS <= set(record)):
+        return False
+    number = record["episode"]
+    return (isinstance(number, int) and not isinstance(number, bool) and number >= 0
+            and isinstance(record["task"], int) and isinstance(record["path"], list)
+            and all(isinstance(p, list) and len(p) == 2 for p in record["path"]))
+
+
+def _count(value) -> int:
+    """A count kept in a file: a non-negative int, or 0."""
+    return value if isinstance(value, int) and not isinstance(value, bool) and value >= 0 else 0
 
 
 def decode_base64(text: str | None, what: str) -> bytes:
@@ -728,6 +996,15 @@ def relay(teacher: Teacher, loop: asyncio.AbstractEventLoop, broadcast, finish: 
             teacher.changed()
 
 
+def _catch_up(teacher: Teacher) -> None:
+    """:meth:`Teacher.catch_up`, then every page told; whatever goes wrong is one line, and the page stays up."""
+    try:
+        teacher.catch_up()
+    except Exception as exc:  # noqa: BLE001 - the session goes on; each later request says what is wrong
+        log(ROLE, f"resuming: catching the learner up failed ({type(exc).__name__}: {exc})")
+    teacher.changed()
+
+
 async def _serve_page(args, teacher: Teacher) -> None:
     finish = asyncio.Event()
     token = secrets.token_urlsafe(24)
@@ -744,6 +1021,8 @@ async def _serve_page(args, teacher: Teacher) -> None:
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, finish.set)
     teacher.notify = lambda event: loop.call_soon_threadsafe(app[BROADCAST], event)
+    if teacher.restored:  # on the bus's thread, before any request of a page
+        app[WORKER].submit(_catch_up, teacher)
     threading.Thread(target=relay, args=(teacher, loop, app[BROADCAST], finish), daemon=True).start()
     try:
         await asyncio.wait_for(finish.wait(), args.lifetime)
@@ -763,7 +1042,9 @@ def serve(args) -> int:
     with Service(ROLE, args.run_id, args.connect, 30000, args.auth) as bus:
         bus.subscribe(bus.keys.robot_state)
         bus.subscribe(bus.keys.episode())
-        teacher = Teacher(bus, scenario, args.variant, args.seed, deadline=args.grace + 30.0)
+        teacher = Teacher(bus, scenario, args.variant, args.seed, deadline=args.grace + 30.0,
+                          folder=Path(args.data_dir) if args.data_dir else None)
+        teacher.restore()
         if args.session:  # the launcher merges the recording beside the session's data set, as <run-id>.rrd
             session = Path(args.session).resolve()
             teacher.files = {"session": str(session), "recording": str(session.parent / f"{args.run_id}.rrd")}

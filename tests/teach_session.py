@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -11,17 +12,23 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
-from deployment import stop_groups
+from deployment import pids_matching, stop_groups
 
 
 class TeachSession:
-    """``imitlang teach --port 0`` in ``out``; the page's URL read from its URL file."""
+    """``imitlang teach --port 0`` in ``out``; the page's URL read from its URL file.
+
+    ``extra`` are more options (``--resume``); a session started again in the
+    same ``out`` waits for its own URL, and its output follows the earlier one's
+    in ``teach.log``.
+    """
 
     def __init__(self, out: Path, *extra: str) -> None:
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         url_file = self.out / "url"
-        self.log = open(self.out / "teach.log", "w")
+        url_file.unlink(missing_ok=True)
+        self.log = open(self.out / "teach.log", "a")
         env = {**os.environ, "RERUN_ANALYTICS": "off", "PYTHONUNBUFFERED": "1"}
         self.process = subprocess.Popen(
             [sys.executable, "-m", "imitlang", "teach", "--port", "0", "--out", str(self.out), "--run-id", "taught",
@@ -61,6 +68,17 @@ class TeachSession:
     def finish(self, timeout: float = 120.0) -> int:
         """Wait for ``imitlang teach`` to end by itself (after "Finish teaching"); its exit status."""
         return self.process.wait(timeout)
+
+    def kill(self, timeout: float = 30.0) -> None:
+        """End ``imitlang teach`` at once (SIGKILL to its group: nothing written at the end), and wait until none of
+        its processes is left (each dies with the launcher, ``PR_SET_PDEATHSIG``)."""
+        os.killpg(self.process.pid, signal.SIGKILL)
+        self.process.wait(timeout)
+        deadline = time.monotonic() + timeout
+        while pids_matching(str(self.out)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        self.log.close()
+        assert pids_matching(str(self.out)) == [], pids_matching(str(self.out))
 
     def close(self) -> None:
         """Stop ``imitlang teach`` as Ctrl-C would (it writes the session and merges the recording), or kill it."""

@@ -22,7 +22,11 @@ The pieces of ``imitlang teach`` that are neither web nor bus
   demonstration (II-A): the person's own words, or the synthesizer's
   environment when they skip that;
 * :class:`TeachingSession` keeps what was taught and writes it out as a
-  data set that ``imitlang group`` and ``--speech-dir`` read.
+  data set that ``imitlang group`` and ``--speech-dir`` read, and into a
+  folder as it is taught (:meth:`TeachingSession.keep_environment`,
+  :meth:`TeachingSession.keep_demonstration`), from which a teacher that
+  crashed takes it up again (:meth:`TeachingSession.restore`);
+* :func:`write_atomic` writes a file whole or not at all.
 
 References
 ----------
@@ -36,10 +40,12 @@ from __future__ import annotations
 import io
 import itertools
 import json
+import os
 import re
 import zipfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import soundfile
@@ -55,8 +61,8 @@ from .demonstration_files import resample_path
 from .protocol import MAX_SAMPLE_RATE, MAX_SOUND_SECONDS
 
 __all__ = ["TeachingError", "table_of", "on_table", "check_on_table", "stable_task_numbers", "random_object",
-           "random_hand_start", "drawn_hand", "read_wav", "check_word", "environment_of", "TaughtDemonstration",
-           "TeachingSession"]
+           "random_hand_start", "drawn_hand", "read_wav", "check_word", "environment_of", "encoder_settings_of",
+           "TaughtDemonstration", "TeachingSession", "kept_settings", "write_atomic"]
 
 #: The shortest drawing taken as a demonstration, in demonstrator steps of arc length.
 MIN_DRAWN_STEPS = 10
@@ -312,10 +318,20 @@ def environment_of(scenario: Scenario, own: list[Sound] | None, rng: np.random.G
     if own:
         if len(own) < k:
             raise TeachingError(f"say at least {k} words (one per speech prototype), or skip")
-        return list(own), encoder_settings(SpeechEncoder(k=k, **dict(WavDirectorySource.encoder_options)))
+        return list(own), encoder_settings_of(scenario, own_voice=True)
     source = SynthesizerSource(words=scenario.trigger_words)
     sounds = source.environment_sample(scenario.speech.environment_sounds, scenario.trigger_words, rng)
-    return sounds, encoder_settings(SpeechEncoder(k=k, **dict(source.encoder_options)))
+    return sounds, encoder_settings_of(scenario, own_voice=False)
+
+
+def encoder_settings_of(scenario: Scenario, own_voice: bool) -> dict:
+    """The speech-encoder settings of a teaching session: the recorded-speech ones for the person's own voice.
+
+    They depend on nothing drawn, so a teacher that takes a session up again
+    gives the learner the setup it was given before (:func:`environment_of`).
+    """
+    options = WavDirectorySource.encoder_options if own_voice else SynthesizerSource.encoder_options
+    return encoder_settings(SpeechEncoder(k=scenario.speech.prototypes, **dict(options)))
 
 
 @dataclass
@@ -347,16 +363,77 @@ class TaughtDemonstration:
     word: str | None = None
 
 
+#: The session's files in its folder, as it is taught (:meth:`TeachingSession.keep_environment`, ...), and the
+#: file of the settings it is taught with and of the teacher's counts (written by the teacher: :func:`kept_settings`).
+ENVIRONMENT_FILE = "environment.npz"
+SETTINGS_FILE = "session.json"
+DEMONSTRATIONS_FOLDER = "demos"
+_SAID = ("microphone", "synthesizer", "nothing")
+
+
 @dataclass
 class TeachingSession:
     """What a person taught: the environment sounds and the demonstrations, in arrival order.
 
-    ``step`` is the arc length between two hand samples (:func:`drawn_hand`'s).
+    ``step`` is the arc length between two hand samples (:func:`drawn_hand`'s);
+    ``own_voice`` says whether the environment sounds are the person's words
+    (else the synthesizer's).
+
+    As it is taught, the session is kept in a folder, each file written whole
+    or not at all (:func:`write_atomic`): ``environment.npz`` once the learner
+    has its environment, ``demos/<id>.npz`` once it holds a demonstration.
+    These are not the zip of :meth:`archive`: the zip holds what the data set
+    needs (the hand, the capture's times at its samples, 16-bit sounds),
+    while a session taken up again needs what the person gave (the drawing
+    and the sound as they were), so that it writes the same zip in the end.
     """
 
     step: float
     environment: list[Sound] = field(default_factory=list)
     demonstrations: list[TaughtDemonstration] = field(default_factory=list)
+    own_voice: bool = False
+
+    def keep_environment(self, folder: Path) -> None:
+        """The environment sounds, to ``folder/environment.npz``: ``wave_000``, ``rate_000``, ..., ``own_voice``."""
+        arrays = {"own_voice": np.array(self.own_voice)}
+        for i, s in enumerate(self.environment):
+            arrays[f"wave_{i:03d}"], arrays[f"rate_{i:03d}"] = s.wave, np.array(s.sample_rate)
+        write_atomic(Path(folder) / ENVIRONMENT_FILE, _npz_bytes(arrays))
+
+    def keep_demonstration(self, folder: Path, index: int) -> None:
+        """Write demonstration ``index`` to ``folder/demos/<id>.npz``: all of it, its arrival position too."""
+        d = self.demonstrations[index]
+        arrays = {"index": np.array(index), "id": np.array(d.id), "hand": d.hand, "drawn": d.drawn,
+                  "object": d.object_position, "wave": d.sound.wave, "rate": np.array(d.sound.sample_rate),
+                  "said": np.array(d.said), "word": np.array(d.word or "")}
+        write_atomic(Path(folder) / DEMONSTRATIONS_FOLDER / f"{d.id}.npz", _npz_bytes(arrays))
+
+    @classmethod
+    def restore(cls, folder: Path, step: float) -> tuple[TeachingSession, dict[str, str]]:
+        """The session kept in ``folder``, from what can be read of it.
+
+        Returns
+        -------
+        session : TeachingSession
+            The environment (none when its file cannot be read) and every
+            demonstration whose file can be, in arrival order.
+        problems : dict
+            ``{file, relative to folder: why it was left out}``.
+        """
+        folder, session, problems = Path(folder), cls(step), {}
+        if (folder / ENVIRONMENT_FILE).exists():
+            try:
+                session.environment, session.own_voice = _read_environment(folder / ENVIRONMENT_FILE)
+            except Exception as exc:  # noqa: BLE001 - whatever the file holds, the session goes on without it
+                problems[ENVIRONMENT_FILE] = f"{type(exc).__name__}: {exc}"
+        found = []
+        for path in sorted((folder / DEMONSTRATIONS_FOLDER).glob("[!.]*.npz")):  # not a temporary file a crash left
+            try:
+                found.append(_read_demonstration(path))
+            except Exception as exc:  # noqa: BLE001
+                problems[f"{DEMONSTRATIONS_FOLDER}/{path.name}"] = f"{type(exc).__name__}: {exc}"
+        session.demonstrations = [d for _, d in sorted(found, key=lambda pair: pair[0])]
+        return session, problems
 
     def archive(self) -> bytes:
         """The session as a zip: ``session.npz`` for ``imitlang group``, the WAVs for ``--speech-dir``.
@@ -395,6 +472,68 @@ class TeachingSession:
             zf.writestr("session.json", json.dumps({"demonstrations": listing,
                                                     "environment_sounds": len(self.environment)}, indent=1))
         return out.getvalue()
+
+
+def _npz_bytes(arrays: dict) -> bytes:
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def _read_environment(path: Path) -> tuple[list[Sound], bool]:
+    with np.load(path, allow_pickle=False) as npz:
+        n = sum(1 for name in npz.files if name.startswith("wave_"))
+        sounds = [Sound(npz[f"wave_{i:03d}"], int(npz[f"rate_{i:03d}"]), source="environment") for i in range(n)]
+        return sounds, bool(npz["own_voice"])
+
+
+def _read_demonstration(path: Path) -> tuple[int, TaughtDemonstration]:
+    """A kept demonstration and its arrival position; ValueError (or the reader's error) for one not whole."""
+    with np.load(path, allow_pickle=False) as npz:
+        a = {name: npz[name] for name in npz.files}
+    hand, drawn, obj = (np.asarray(a[k], dtype=float) for k in ("hand", "drawn", "object"))
+    if hand.ndim != 2 or hand.shape[1] != 2 or drawn.ndim != 2 or drawn.shape[1] != 3 or obj.shape != (2,):
+        raise ValueError(f"arrays of shapes {hand.shape}, {drawn.shape}, {obj.shape}, not (n, 2), (m, 3), (2,)")
+    if not (np.all(np.isfinite(hand)) and np.all(np.isfinite(drawn)) and np.all(np.isfinite(obj))):
+        raise ValueError("positions that are not numbers")
+    demo_id, said, word = str(a["id"]), str(a["said"]), str(a["word"]) or None
+    if f"{demo_id}.npz" != path.name or said not in _SAID:
+        raise ValueError(f"it holds demonstration {demo_id!r} said by {said!r}")
+    sound = Sound(a["wave"], int(a["rate"]), source=said)
+    return int(a["index"]), TaughtDemonstration(demo_id, hand, drawn, obj, sound, said, word)
+
+
+def kept_settings(folder: Path) -> dict:
+    """What ``folder/session.json`` holds: the scenario's name, the variant and the seed a session is taught with.
+
+    Raises
+    ------
+    OSError, ValueError
+        The file is missing, cannot be read, or is not a JSON object.
+    """
+    try:
+        settings = json.loads((Path(folder) / SETTINGS_FILE).read_bytes())
+    except RecursionError:
+        raise ValueError("nested too deep") from None
+    if not isinstance(settings, dict):
+        raise ValueError(f"a JSON {type(settings).__name__}, not an object")
+    return settings
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` whole or not at all: a temporary file, flushed to the disk, renamed over it.
+
+    A crash mid-write leaves the file as it was; the temporary's name starts
+    with a dot, so a reader that skips such names never takes one up.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
 
 
 def _wav_bytes(sound: Sound) -> bytes:
