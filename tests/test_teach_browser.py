@@ -1,6 +1,7 @@
 """A person teaching through the page, in real headless Chromiums (issue 15, item 4; issue 25, items 2 to 4).
 
-``imitlang teach`` runs for real (router, learner, robot, teacher); two
+``imitlang teach`` runs for real (router, learner, robot, teacher), with
+two busy processes per core beside it the whole time (``CpuHogs``); two
 tabs hold the page, as two browsers, one at 1400 x 900 with a WAV file as
 its microphone, one narrow (900 x 1000), and both are driven as a person
 would use them:
@@ -44,6 +45,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser import CHROMIUM, BrowserError, Chromium
+from deployment import CpuHogs
 from teach_session import TeachSession
 
 from imitlang.cli import main
@@ -313,13 +315,14 @@ def taught(tmp_path_factory):
     microphone = tmp_path / "flower.wav"
     fake_microphone(microphone)
     screenshot = os.environ.get("IMITLANG_SCREENSHOT") or str(tmp_path / "teach.png")
-    session = TeachSession(tmp_path / "out")
-    try:
-        seen = asyncio.run(asyncio.wait_for(
-            teach_in_two_tabs(session, microphone, screenshot, tmp_path / "downloads"), 600))
-        assert session.finish(120) == 0, session.output()
-    finally:
-        session.close()
+    with CpuHogs(per_core=2, seconds=600):  # a loaded machine: the long work must time nothing out
+        session = TeachSession(tmp_path / "out")
+        try:
+            seen = asyncio.run(asyncio.wait_for(
+                teach_in_two_tabs(session, microphone, screenshot, tmp_path / "downloads"), 600))
+            assert session.finish(120) == 0, session.output()
+        finally:
+            session.close()
     return {**seen, "tmp": tmp_path, "out": tmp_path / "out", "log": (tmp_path / "out" / "teach.log").read_text(),
             "screenshot": screenshot}
 
