@@ -103,8 +103,14 @@ class Service(Endpoint):
         #: Tries of :meth:`request` beyond each request's first (a timeout or a miss), for the results.
         self.requests_asked_again = 0
         self.session = zenoh.open(client_config(connect, connect_timeout_ms, auth_dir, role))
-        self._token = self.session.liveliness().declare_token(self.keys.alive(role))
+        self._token = None
         self.queryable(self.keys.status(role), direct=self._reply_status)
+
+    def announce(self) -> None:
+        """Put up the role's liveliness token (``alive/<role>``): once its keys are declared, so that a peer that
+        sees it alive finds it serving (a query before its queryables would find no one, and not be retried)."""
+        if self._token is None:
+            self._token = self.session.liveliness().declare_token(self.keys.alive(self.role))
 
     # -- declarations ---------------------------------------------------
     def subscribe(self, key: str) -> None:
@@ -233,7 +239,8 @@ class Service(Endpoint):
                 pass
         self._publishers.clear()
         try:
-            self._token.undeclare()
+            if self._token is not None:
+                self._token.undeclare()
         except Exception:  # noqa: BLE001
             pass
         self.session.close()

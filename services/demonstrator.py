@@ -181,6 +181,7 @@ def serve(args) -> int:
     code = 0
     previous = {s: signal.signal(s, _interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
     with Service(ROLE, args.run_id, args.connect, 30000, args.auth) as bus:
+        bus.announce()  # alive once its keys are declared
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
         finished: list[RunEpisodeRecord] = []
         try:

@@ -522,6 +522,7 @@ def serve(args) -> int:
         bus.watch(k.alive("teacher"))
         if bus.state == "starting":
             bus.state = "waiting for the demonstrator"
+        bus.announce()  # alive once its keys are declared
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
         bus.put(k.learner_holds, service.holdings())  # tell the demonstrator what needs no resend
         while not service.stopped:

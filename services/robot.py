@@ -181,6 +181,7 @@ def serve(args) -> int:
         bus.watch(k.alive("demonstrator"))
         bus.watch(k.alive("learner"))
         bus.state = "idle"
+        bus.announce()  # alive once its keys are declared
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
         while not service.stopped and time.monotonic() < deadline:
             if service.peers.all_gone(("demonstrator", "teacher")):

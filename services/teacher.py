@@ -1049,6 +1049,7 @@ def serve(args) -> int:
             session = Path(args.session).resolve()
             teacher.files = {"session": str(session), "recording": str(session.parent / f"{args.run_id}.rrd")}
         bus.state = "waiting for the person"
+        bus.announce()  # alive once its keys are declared
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
         asyncio.run(_serve_page(args, teacher))
         if args.session:

@@ -182,8 +182,14 @@ async def reproduce(browser, said: str, hand=(0.0, -1.4)) -> dict:
     return await browser.evaluate("latestEpisode()")
 
 
-async def episode_over(browser, episode: int) -> dict:
-    await browser.wait_for(f"(e => e && e.ended_by)(episodeOf({episode}))", 120, f"episode {episode} to end")
+async def episode_over(browser, episode: int, shown: str | None = None) -> dict:
+    """The page once ``episode`` has ended there (and, with ``shown``, once its label says that too: the
+    outcome and the teacher's word on it come as two events)."""
+    ended = f"(e => e && e.ended_by)(episodeOf({episode}))"
+    if shown is not None:
+        ended += (f" && [...document.querySelectorAll('#episodes li')][{episode}]?.textContent.includes("
+                  f"{shown!r})")
+    await browser.wait_for(ended, 120, f"episode {episode} to end" + (f", said: {shown}" if shown else ""))
     return await browser.evaluate(f"({{episode: episodeOf({episode}), path: robotPath().length, "
                                   "labels: [...document.querySelectorAll('#episodes li')].map(li => li.textContent), "
                                   "message: document.getElementById('message').textContent})")
@@ -283,8 +289,8 @@ async def teach_in_two_tabs(session: TeachSession, microphone, screenshot, downl
                                                                                  top["y"] - 20)], seconds=0.3)
         seen["edge object"] = await wide.evaluate("teaching.object")
         edge = await reproduce(wide, "#said-mic")
-        seen["left"] = await episode_over(wide, edge["episode"])
-        seen["left narrow"] = await episode_over(narrow, edge["episode"])
+        seen["left"] = await episode_over(wide, edge["episode"], "left the table")
+        seen["left narrow"] = await episode_over(narrow, edge["episode"], "left the table")
 
         # one more demonstration after the episodes: their paths keep their task's number and label
         await wide.click("#mode-teach")
