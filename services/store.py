@@ -59,6 +59,8 @@ import os
 import re
 from pathlib import Path
 
+from imitlang.io.atomic import write_atomically
+
 from .endpoint import log
 
 __all__ = ["TeachingStore", "MANIFEST", "QUARANTINE"]
@@ -70,20 +72,6 @@ QUARANTINE = "quarantine"
 #: The folders of messages stored by id, and the files stored at the top.
 _BY_ID = ("sounds", "demos")
 _SINGLE = ("setup.json", "learned.json")
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)
-    finally:
-        os.close(directory)
 
 
 def _sha256(data: bytes) -> str:
@@ -159,13 +147,13 @@ class TeachingStore:
             return
         if self._hashes is None:
             self.load()
-        _atomic_write(self.folder / relative, payload)
+        write_atomically(self.folder / relative, payload)
         self._hashes[relative] = _sha256(payload)
         self._write_manifest()
 
     def _write_manifest(self) -> None:
         body = {"format": 1, "sha256": dict(sorted(self._hashes.items()))}
-        _atomic_write(self.folder / MANIFEST, json.dumps(body, indent=1).encode())
+        write_atomically(self.folder / MANIFEST, json.dumps(body, indent=1).encode())
 
     def save_setup(self, payload: bytes) -> None:
         self._write("setup.json", payload)

@@ -72,6 +72,7 @@ import numpy as np
 from aiohttp import web
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from imitlang.io.atomic import write_atomically
 from imitlang.io.protocol import (
     Ack,
     Control,
@@ -111,7 +112,6 @@ from imitlang.io.teaching import (
     read_wav,
     stable_task_numbers,
     table_of,
-    write_atomic,
 )
 from imitlang.learning.multitask_learner import learner_config
 from imitlang.speech.mfcc import COMMON_RATE
@@ -544,7 +544,7 @@ class Teacher:
             log(ROLE, f"warning: {self.folder / name} was not written ({exc}); the session goes on without it there")
 
     def _keep_json(self, name: str, value: dict) -> None:
-        self._keep(name, lambda folder: write_atomic(folder / name, json.dumps(value).encode()))
+        self._keep(name, lambda folder: write_atomically(folder / name, json.dumps(value).encode()))
 
     def keep_settings(self) -> None:
         """``session.json``: the settings, whether the learner has its setup, the ids given, this life."""

@@ -9,7 +9,7 @@ time under them (``--sort cumulative``).
 
 Run::
 
-    python tools/profile_run.py --out /tmp/profile -- --scenario paper2010 --seed 0
+    python tools/profile_run.py --out profile -- --scenario paper2010 --seed 0
 
 (the options after ``--`` are ``imitlang run``'s; ``--out`` and
 ``--run-id`` of the run are set here).

@@ -21,7 +21,6 @@ before the models.
 from __future__ import annotations
 
 import json
-import os
 import re
 import types
 import typing
@@ -30,6 +29,7 @@ from typing import Any, Literal, TypeVar, Union
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from imitlang.io.atomic import write_atomically
 from imitlang.io.protocol import EpisodeScore, ProcessInfo
 
 __all__ = [
@@ -219,12 +219,7 @@ def write_json(path: str | Path, record: BaseModel) -> Path:
     Written whole or not at all (a temporary file renamed over ``path``): a
     process killed while writing leaves the previous file or none.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(record.model_dump(), indent=2, default=float) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_atomically(path, (json.dumps(record.model_dump(), indent=2, default=float) + "\n").encode())
 
 
 def read_json(model: type[R], path: str | Path) -> R:

@@ -26,7 +26,6 @@ The pieces of ``imitlang teach`` that are neither web nor bus
   folder as it is taught (:meth:`TeachingSession.keep_environment`,
   :meth:`TeachingSession.keep_demonstration`), from which a teacher that
   crashed takes it up again (:meth:`TeachingSession.restore`);
-* :func:`write_atomic` writes a file whole or not at all.
 
 References
 ----------
@@ -40,7 +39,6 @@ from __future__ import annotations
 import io
 import itertools
 import json
-import os
 import re
 import zipfile
 from collections.abc import Iterable, Sequence
@@ -57,12 +55,13 @@ from imitlang.speech.sources import SynthesizerSource, WavDirectorySource
 from imitlang.world.hand_paths import sample_region
 from imitlang.world.scenario import Region, Scenario
 
+from .atomic import write_atomically
 from .demonstration_files import resample_path
 from .protocol import MAX_SAMPLE_RATE, MAX_SOUND_SECONDS
 
 __all__ = ["TeachingError", "table_of", "on_table", "check_on_table", "stable_task_numbers", "random_object",
            "random_hand_start", "drawn_hand", "read_wav", "check_word", "environment_of", "encoder_settings_of",
-           "TaughtDemonstration", "TeachingSession", "kept_settings", "write_atomic"]
+           "TaughtDemonstration", "TeachingSession", "kept_settings"]
 
 #: The shortest drawing taken as a demonstration, in demonstrator steps of arc length.
 MIN_DRAWN_STEPS = 10
@@ -380,7 +379,7 @@ class TeachingSession:
     (else the synthesizer's).
 
     As it is taught, the session is kept in a folder, each file written whole
-    or not at all (:func:`write_atomic`): ``environment.npz`` once the learner
+    or not at all (:func:`~imitlang.io.atomic.write_atomically`): ``environment.npz`` once the learner
     has its environment, ``demos/<id>.npz`` once it holds a demonstration.
     These are not the zip of :meth:`archive`: the zip holds what the data set
     needs (the hand, the capture's times at its samples, 16-bit sounds),
@@ -398,7 +397,7 @@ class TeachingSession:
         arrays = {"own_voice": np.array(self.own_voice)}
         for i, s in enumerate(self.environment):
             arrays[f"wave_{i:03d}"], arrays[f"rate_{i:03d}"] = s.wave, np.array(s.sample_rate)
-        write_atomic(Path(folder) / ENVIRONMENT_FILE, _npz_bytes(arrays))
+        write_atomically(Path(folder) / ENVIRONMENT_FILE, _npz_bytes(arrays))
 
     def keep_demonstration(self, folder: Path, index: int) -> None:
         """Write demonstration ``index`` to ``folder/demos/<id>.npz``: all of it, its arrival position too."""
@@ -406,7 +405,7 @@ class TeachingSession:
         arrays = {"index": np.array(index), "id": np.array(d.id), "hand": d.hand, "drawn": d.drawn,
                   "object": d.object_position, "wave": d.sound.wave, "rate": np.array(d.sound.sample_rate),
                   "said": np.array(d.said), "word": np.array(d.word or "")}
-        write_atomic(Path(folder) / DEMONSTRATIONS_FOLDER / f"{d.id}.npz", _npz_bytes(arrays))
+        write_atomically(Path(folder) / DEMONSTRATIONS_FOLDER / f"{d.id}.npz", _npz_bytes(arrays))
 
     @classmethod
     def restore(cls, folder: Path, step: float) -> tuple[TeachingSession, dict[str, str]]:
@@ -518,22 +517,6 @@ def kept_settings(folder: Path) -> dict:
     if not isinstance(settings, dict):
         raise ValueError(f"a JSON {type(settings).__name__}, not an object")
     return settings
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` whole or not at all: a temporary file, flushed to the disk, renamed over it.
-
-    A crash mid-write leaves the file as it was; the temporary's name starts
-    with a dot, so a reader that skips such names never takes one up.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def _wav_bytes(sound: Sound) -> bytes:

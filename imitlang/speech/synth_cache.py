@@ -32,7 +32,8 @@ How it stays sound.
   cannot be written only stops the caching (one warning).
 - Reading an entry sets its modification time to now; after a write, when
   the folder holds more than the limit (:data:`DEFAULT_LIMIT_BYTES`), the
-  least recently used entries are removed, oldest first, down to 90 % of it.
+  least recently used entries are removed, oldest first, down to
+  :data:`_LOW_WATER` of it.
   A process counts what it writes since it last looked at the folder and
   looks again when its count passes the limit, so several processes writing
   at once can pass it by what each wrote since.
@@ -73,6 +74,7 @@ CACHE_DIR_ENV = "IMITLANG_CACHE_DIR"
 SUFFIX = ".npz"
 """The ending of an entry's name."""
 
+#: The share of the limit an eviction goes down to, so that the writes just after it do not each evict again.
 _LOW_WATER = 0.9
 _STALE_TEMPORARY_S = 3600.0
 _log = logging.getLogger(__name__)
