@@ -310,13 +310,81 @@ def test_dtw_barycenter_is_the_mean_of_the_aligned_frames():
     np.testing.assert_allclose(dtw_barycenter(seqs, init, n_iter=1), total / count[:, None], rtol=1e-10)
 
 
-def test_the_compiled_dtw_is_librosa_s():
-    """The compiled accumulation against librosa.sequence.dtw (same steps, weights and normalisation)."""
+def test_the_dtw_distance_and_alignment_are_librosa_s():
+    """The compiled distance and the alignment against librosa.sequence.dtw (same steps, weights, tie-breaking
+    and normalisation): integer features make ties, which must fall the same way."""
+    import librosa
+    from scipy.spatial.distance import cdist
+
+    from imitlang.speech.dtw import dtw_path
+
     rng = np.random.default_rng(4)
-    for _ in range(30):
-        x = rng.normal(size=(int(rng.integers(1, 40)), 5))
-        y = rng.normal(size=(int(rng.integers(1, 40)), 5))
-        assert dtw_distance(x, y) == pytest.approx(dtw_distance(x, y, compiled=False), rel=1e-12, abs=1e-12)
+    for trial in range(200):
+        n, m = int(rng.integers(1, 40)), int(rng.integers(1, 40))
+        if trial % 2:
+            x, y = rng.integers(0, 3, size=(n, 2)).astype(float), rng.integers(0, 3, size=(m, 2)).astype(float)
+        else:
+            x, y = rng.normal(size=(n, 5)), rng.normal(size=(m, 5))
+        accumulated, warping = librosa.sequence.dtw(C=cdist(x, y), weights_mul=np.array([2.0, 1.0, 1.0]),
+                                                    backtrack=True)
+        path, distance = dtw_path(x, y)
+        np.testing.assert_array_equal(path, warping[::-1])
+        assert distance == accumulated[-1, -1] / (n + m)
+        assert dtw_distance(x, y) == pytest.approx(distance, rel=1e-12, abs=1e-12)
+
+
+def test_the_analysis_is_librosa_s_value_for_value():
+    """Resampling, the STFT, the filter bank, dB and the DCT give what librosa gives, bit for bit, at every rate
+    a source uses, for empty, short, silent and loud waves."""
+    import librosa
+
+    from imitlang.speech import mfcc
+
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        rate = int(rng.choice([8000, 11025, 16000, 22050, 44100]))
+        wave = (rng.normal(size=int(rng.integers(0, rate))) * rng.uniform(0.0, 1.0)).astype(np.float32)
+        if trial % 5 == 0:
+            wave[:] = 0.0
+        resampled = mfcc.resample(wave, rate)
+        if rate != mfcc.COMMON_RATE and wave.size:
+            expected = librosa.resample(wave, orig_sr=rate, target_sr=mfcc.COMMON_RATE, res_type="soxr_hq")
+            np.testing.assert_array_equal(resampled, expected)
+            assert resampled.dtype == np.float32
+        padded = np.concatenate([resampled, np.zeros(mfcc.N_FFT + 9 * mfcc.HOP, dtype=np.float32)])
+        spectrum = mfcc.stft(padded)
+        expected = librosa.stft(padded, n_fft=mfcc.N_FFT, hop_length=mfcc.HOP, center=False)
+        np.testing.assert_array_equal(spectrum, expected)
+        assert spectrum.dtype == expected.dtype
+        power, mel = mfcc.band_powers(wave, rate)
+        np.testing.assert_array_equal(mfcc.power_to_db(mel), librosa.power_to_db(mel, ref=1.0, amin=1e-10,
+                                                                                  top_db=None))
+        np.testing.assert_array_equal(
+            mfcc.mfcc_trajectory(wave, rate, drop_c0=False, mean_normalise=False, variance_normalise=False,
+                                 trim=False),
+            librosa.feature.mfcc(S=librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None), n_mfcc=13).T)
+    for n_mels in (13, 24, 40, 64):
+        expected = librosa.filters.mel(sr=mfcc.COMMON_RATE, n_fft=mfcc.N_FFT, n_mels=n_mels, fmin=20.0,
+                                       fmax=mfcc.FMAX)
+        np.testing.assert_array_equal(mfcc.mel_filters(n_mels), expected)
+        assert mfcc.mel_filters(n_mels).dtype == expected.dtype
+
+
+def test_hearing_does_not_import_librosa():
+    """A process that hears (the encoder learning prototypes and encoding a word) never imports librosa, whose
+    import compiles numba functions for seconds."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "from imitlang.speech.prototypes import SpeechEncoder, warm_up\n"
+            "from imitlang.speech.sound import Sound\n"
+            "warm_up()\n"
+            "rng = np.random.default_rng(0)\n"
+            "SpeechEncoder().fit([Sound(rng.normal(0, .1, 8000).astype(np.float32), 8000) for _ in range(6)], rng)\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('librosa', 'scipy.signal')))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
 
 
 def test_band_powers_are_librosas_melspectrogram_exactly():

@@ -3,11 +3,10 @@
 numba compiles a function on its first call, which takes seconds; with
 ``cache=True`` the machine code is written to ``NUMBA_CACHE_DIR`` and later
 processes load it. Importing this module sets ``NUMBA_CACHE_DIR`` to
-``~/.cache/imitlang/numba`` when it is unset (librosa's own numba functions
-share it), so that every role of a run and every worker of an evaluation
-compiles once per machine. Import it before numba or librosa for the
-environment variable to take effect; if numba is already imported its
-configuration is set instead.
+``~/.cache/imitlang/numba`` when it is unset, so that every role of a run and
+every worker of an evaluation compiles once per machine. Import it before
+numba (or a library that imports it) for the environment variable to take
+effect; if numba is already imported its configuration is set instead.
 """
 
 from __future__ import annotations

@@ -5,13 +5,14 @@ environment sounds with DTW as the distance; a sound's static speech vector
 is its similarity to each prototype. How an experiment hears with these is
 :mod:`imitlang.speech.hearing`.
 
-librosa's numba functions share the on-disk cache of
-:mod:`imitlang.numerics.jit` (``NUMBA_CACHE_DIR``, set when this package is
-imported), so that they are compiled once per machine rather than once per
-process.
+The compiled DTW uses the on-disk cache of :mod:`imitlang.numerics.jit`
+(``NUMBA_CACHE_DIR``, set when this package is imported), so that it is
+compiled once per machine rather than once per process. Hearing never imports
+librosa (:mod:`imitlang.speech.mfcc` computes its analysis); the tests compare
+the two.
 """
 
-from imitlang.numerics import jit  # noqa: F401  (sets NUMBA_CACHE_DIR before librosa loads numba)
+from imitlang.numerics import jit  # noqa: F401  (sets NUMBA_CACHE_DIR before numba is imported)
 
 from .dtw import dtw_distance, dtw_to_many, pairwise_dtw
 from .hearing import AudioHearing, Hearing

@@ -13,10 +13,12 @@ linger in cheap regions, so that two different words that share a long
 stretch of similar frames look alike (docs/speech.md measures both).
 
 The distance runs compiled (:mod:`imitlang.numerics.jit`: frame costs and the
-accumulation in one pass, two rows of memory); the alignment itself, which
-the barycentre needs, comes from ``librosa.sequence.dtw`` (numba, imported
-lazily), which ``dtw_distance(..., compiled=False)`` also uses, the plain
-implementation the tests compare the compiled one with.
+accumulation in one pass, two rows of memory); the alignment, which the
+barycentre needs, keeps the whole accumulated cost matrix and the step taken
+into each cell and backtracks from the last cell. Both take the steps in
+``librosa.sequence.dtw``'s order, the first of equal costs kept, so that the
+alignment is librosa's, step for step (``tests/test_speech_core.py`` checks
+both against it).
 
 References
 ----------
@@ -32,7 +34,11 @@ from scipy.spatial.distance import cdist
 
 from imitlang.numerics.jit import njit
 
-_STEP_WEIGHTS = np.array([2.0, 1.0, 1.0])  # for librosa's steps (1,1), (0,1), (1,0)
+_STEPS = np.array([[1, 1], [0, 1], [1, 0]])
+"""The steps (from the previous frame of x, of y) into a cell, in the order ties are broken."""
+
+_STEP_WEIGHTS = np.array([2.0, 1.0, 1.0])
+"""The weight of each step's local cost: the symmetric pattern."""
 
 
 def _check_trajectory(x, name):
@@ -44,29 +50,22 @@ def _check_trajectory(x, name):
     return x
 
 
-def _dtw(x, y, backtrack):
-    """Validated DTW of two trajectories: (normalised distance, path or None)."""
-    import librosa
-
+def _check_pair(x, y):
+    """Both trajectories validated, with as many features each."""
     x = _check_trajectory(x, "x")
     y = _check_trajectory(y, "y")
     if x.shape[1] != y.shape[1]:
         raise ValueError(f"trajectories have different feature counts: {x.shape[1]} and {y.shape[1]}")
-    cost = cdist(x, y, metric="euclidean")
-    result = librosa.sequence.dtw(C=cost, weights_mul=_STEP_WEIGHTS, backtrack=backtrack)
-    acc, path = result if backtrack else (result, None)
-    return float(acc[-1, -1] / (x.shape[0] + y.shape[0])), path
+    return x, y
 
 
-def dtw_distance(x, y, compiled=True):
+def dtw_distance(x, y):
     """Normalised DTW distance between two trajectories.
 
     Parameters
     ----------
     x : array, shape (n_frames_x, n_features)
     y : array, shape (n_frames_y, n_features)
-    compiled : bool
-        The compiled accumulation (default), or librosa's.
 
     Returns
     -------
@@ -74,12 +73,7 @@ def dtw_distance(x, y, compiled=True):
         Accumulated weighted Euclidean cost of the optimal alignment divided
         by ``n_frames_x + n_frames_y``; >= 0.
     """
-    if not compiled:
-        return _dtw(x, y, backtrack=False)[0]
-    x = _check_trajectory(x, "x")
-    y = _check_trajectory(y, "y")
-    if x.shape[1] != y.shape[1]:
-        raise ValueError(f"trajectories have different feature counts: {x.shape[1]} and {y.shape[1]}")
+    x, y = _check_pair(x, y)
     return float(_accumulated(np.ascontiguousarray(x), np.ascontiguousarray(y)) / (x.shape[0] + y.shape[0]))
 
 
@@ -125,8 +119,44 @@ def dtw_path(x, y):
     distance : float
         As :func:`dtw_distance`.
     """
-    distance, path = _dtw(x, y, backtrack=True)
-    return np.ascontiguousarray(path[::-1]), distance
+    x, y = _check_pair(x, y)
+    accumulated, steps = _accumulated_matrix(cdist(x, y, metric="euclidean"), _STEPS, _STEP_WEIGHTS)
+    i, j = len(x) - 1, len(y) - 1
+    path = [(i, j)]
+    while (i, j) != (0, 0):
+        di, dj = _STEPS[steps[i, j]]
+        i, j = i - di, j - dj
+        path.append((i, j))
+    return np.array(path[::-1], dtype=int), float(accumulated[-1, -1] / (x.shape[0] + y.shape[0]))
+
+
+@njit
+def _accumulated_matrix(cost, steps_taken, weights):
+    """Accumulated cost of the best alignment into every cell, and the index of the step taken into it.
+
+    ``cost`` (n, m) is the local cost; a cell's candidates are tried in the order of ``steps_taken``
+    (k, 2) with their ``weights`` (k,), the first of equal costs kept; the first row can only come from
+    the left, the first column from above.
+    """
+    n, m = cost.shape
+    accumulated = np.full((n, m), np.inf)
+    steps = np.zeros((n, m), dtype=np.int64)
+    accumulated[0, 0] = cost[0, 0]
+    for i in range(n):
+        for j in range(m):
+            if i == 0 and j == 0:
+                continue
+            best = np.inf
+            for s in range(steps_taken.shape[0]):
+                pi, pj = i - steps_taken[s, 0], j - steps_taken[s, 1]
+                if pi < 0 or pj < 0:
+                    continue
+                candidate = accumulated[pi, pj] + weights[s] * cost[i, j]
+                if candidate < best:
+                    best = candidate
+                    steps[i, j] = s
+            accumulated[i, j] = best
+    return accumulated, steps
 
 
 def pairwise_dtw(trajectories):

@@ -26,7 +26,13 @@ Silence is a sound like any other: an empty, very short, all-zero or
 near-zero wave gives a valid trajectory of at least :data:`MIN_FRAMES` frames
 (all zeros for digital silence).
 
-librosa is imported lazily, on the first call.
+The analysis is librosa's (resampling by soxr in its high-quality mode, the
+STFT of a periodic Hann window, the Slaney mel filter bank, dB and the
+orthonormal DCT-II), computed here with NumPy, SciPy's FFT and soxr, value for
+value as librosa 0.11 computes it: librosa compiles dozens of numba functions
+when it is imported, which costs seconds in every process and most of a
+minute on a new installation (``docs/speech.md``, "Hearing without importing
+librosa"). ``tests/test_speech_core.py`` checks every step against librosa's.
 
 References
 ----------
@@ -42,6 +48,8 @@ References
 import functools
 
 import numpy as np
+import scipy.fft
+import soxr
 
 COMMON_RATE = 16000
 """Sample rate (Hz) every wave is resampled to before analysis."""
@@ -115,10 +123,11 @@ def resample(wave, sample_rate, target_rate=COMMON_RATE):
     w = check_wave(wave, sample_rate)
     if int(sample_rate) == int(target_rate) or w.size == 0:
         return w
-    import librosa
-
-    return librosa.resample(w, orig_sr=int(sample_rate), target_sr=int(target_rate),
-                            res_type="soxr_hq").astype(np.float32)
+    n_out = int(np.ceil(w.size * (float(target_rate) / int(sample_rate))))
+    out = soxr.resample(w, int(sample_rate), int(target_rate), quality="soxr_hq")
+    if out.size >= n_out:  # librosa.resample's fix_length: cut or zero-pad to ceil(n * ratio)
+        return np.asarray(out[:n_out], dtype=np.float32)
+    return np.concatenate([out, np.zeros(n_out - out.size, dtype=out.dtype)]).astype(np.float32)
 
 
 def _trim_frames(log_energy, top_db):
@@ -148,23 +157,123 @@ def band_powers(wave, sample_rate, n_mels=N_MELS):
     min_len = N_FFT + (MIN_FRAMES - 1) * HOP
     if w.size < min_len:
         w = np.concatenate([w, np.zeros(min_len - w.size, dtype=np.float32)])
-    import librosa
-
-    power = np.abs(librosa.stft(w, n_fft=N_FFT, hop_length=HOP, center=False)) ** 2
+    power = np.abs(stft(w)) ** 2
     # librosa.feature.melspectrogram(S=power, ...) computes exactly this, building the filter bank anew each call
     mel = np.einsum("...ft,mf->...mt", power, mel_filters(int(n_mels)), optimize=True)
     return power, mel
 
 
+def stft(wave):
+    """Short-time Fourier transform of a wave at :data:`COMMON_RATE`, frames not centred.
+
+    As ``librosa.stft(wave, n_fft=N_FFT, hop_length=HOP, center=False)``: a periodic Hann window of
+    :data:`N_FFT` samples every :data:`HOP` samples, the real FFT of each frame in float64, kept as complex64.
+
+    Parameters
+    ----------
+    wave : array, shape (n_samples,), float32
+        At least :data:`N_FFT` samples.
+
+    Returns
+    -------
+    spectrum : array, shape (N_FFT // 2 + 1, n_frames), complex64
+        ``n_frames = 1 + (n_samples - N_FFT) // HOP``.
+    """
+    frames = np.lib.stride_tricks.sliding_window_view(wave, N_FFT)[::HOP].T  # (N_FFT, n_frames)
+    return scipy.fft.rfft(_hann_window()[:, None] * frames, axis=0).astype(np.complex64)
+
+
+@functools.cache
+def _hann_window() -> np.ndarray:
+    """The periodic Hann window of :data:`N_FFT` samples, as ``scipy.signal.get_window("hann", N_FFT)`` builds it
+    (the cosine sum on a symmetric window one sample longer, its last sample dropped), read-only."""
+    fac = np.linspace(-np.pi, np.pi, N_FFT + 1)
+    window = np.zeros(N_FFT + 1)
+    for k, a in enumerate(np.array([0.5, 0.5])):
+        window += a * np.cos(k * fac)
+    window = window[:-1]
+    window.setflags(write=False)
+    return window
+
+
+def hz_to_mel(frequencies):
+    """Slaney's mel scale (the Auditory Toolbox's; librosa's default): linear below 1 kHz, logarithmic above.
+
+    Parameters
+    ----------
+    frequencies : array, shape (n,)
+        In Hz.
+
+    Returns
+    -------
+    mels : array, shape (n,)
+    """
+    frequencies = np.asarray(frequencies, dtype=np.float64)
+    f_sp = 200.0 / 3
+    mels = (frequencies - 0.0) / f_sp
+    min_log_hz, min_log_mel, logstep = 1000.0, (1000.0 - 0.0) / f_sp, np.log(6.4) / 27.0
+    log_t = frequencies >= min_log_hz
+    mels[log_t] = min_log_mel + np.log(frequencies[log_t] / min_log_hz) / logstep
+    return mels
+
+
+def mel_to_hz(mels):
+    """The inverse of :func:`hz_to_mel`.
+
+    Parameters
+    ----------
+    mels : array, shape (n,)
+
+    Returns
+    -------
+    frequencies : array, shape (n,)
+        In Hz.
+    """
+    mels = np.asarray(mels, dtype=np.float64)
+    f_sp = 200.0 / 3
+    freqs = 0.0 + f_sp * mels
+    min_log_hz, min_log_mel, logstep = 1000.0, (1000.0 - 0.0) / f_sp, np.log(6.4) / 27.0
+    log_t = mels >= min_log_mel
+    freqs[log_t] = min_log_hz * np.exp(logstep * (mels[log_t] - min_log_mel))
+    return freqs
+
+
 @functools.lru_cache(maxsize=8)
 def mel_filters(n_mels: int) -> np.ndarray:
     """The mel filter bank over 20 Hz-:data:`FMAX` at :data:`COMMON_RATE`, shape (n_mels, N_FFT // 2 + 1),
-    read-only (built once per ``n_mels``: it is the same for every wave)."""
-    import librosa
+    float32, read-only (built once per ``n_mels``: it is the same for every wave).
 
-    filters = librosa.filters.mel(sr=COMMON_RATE, n_fft=N_FFT, n_mels=n_mels, fmin=20.0, fmax=FMAX)
-    filters.setflags(write=False)
-    return filters
+    Triangles between band edges equally spaced on :func:`hz_to_mel`'s scale, each scaled to the same area
+    (Slaney's normalisation), as ``librosa.filters.mel(sr=COMMON_RATE, n_fft=N_FFT, n_mels=n_mels, fmin=20,
+    fmax=FMAX)`` builds them.
+    """
+    weights = np.zeros((n_mels, 1 + N_FFT // 2), dtype=np.float32)
+    fft_frequencies = np.fft.rfftfreq(n=N_FFT, d=1.0 / COMMON_RATE)
+    edges = mel_to_hz(np.linspace(hz_to_mel(np.array([20.0]))[0], hz_to_mel(np.array([FMAX]))[0], n_mels + 2))
+    widths = np.diff(edges)
+    ramps = np.subtract.outer(edges, fft_frequencies)
+    for i in range(n_mels):
+        lower = -ramps[i] / widths[i]
+        upper = ramps[i + 2] / widths[i + 1]
+        weights[i] = np.maximum(0, np.minimum(lower, upper))
+    weights *= (2.0 / (edges[2:n_mels + 2] - edges[:n_mels]))[:, np.newaxis]
+    weights.setflags(write=False)
+    return weights
+
+
+def power_to_db(power):
+    """Band powers in dB relative to full scale, floored at -100 dB (``librosa.power_to_db(power, ref=1.0,
+    amin=1e-10, top_db=None)``).
+
+    Parameters
+    ----------
+    power : array, shape (n_bands, n_frames)
+
+    Returns
+    -------
+    db : array, shape (n_bands, n_frames)
+    """
+    return 10.0 * np.log10(np.maximum(1e-10, power))
 
 
 def _trimmed_frames(power, top_db):
@@ -245,15 +354,14 @@ def mfcc_trajectory(wave, sample_rate, n_mfcc=13, *, drop_c0=True,
     if not (isinstance(compression, str) and compression == "log"):
         if isinstance(compression, str) or not 0 < float(compression) <= 1:
             raise ValueError(f"compression must be 'log' or an exponent in (0, 1], got {compression!r}")
-    import librosa
-
     power, mel = band_powers(wave, sample_rate, n_mels) if bands is None else bands
     if isinstance(compression, str):
-        compressed = librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None)
+        compressed = power_to_db(mel)
     else:
         compressed = (mel + 1e-10) ** float(compression)
     n_total = int(n_mfcc) + (1 if drop_c0 else 0)
-    cc = librosa.feature.mfcc(S=compressed, n_mfcc=n_total).T  # (n_frames, n_total)
+    # the orthonormal DCT-II of each frame's compressed bands, as librosa.feature.mfcc(S=compressed)
+    cc = scipy.fft.dct(compressed, axis=-2, type=2, norm="ortho")[..., :n_total, :].T  # (n_frames, n_total)
     if trim:
         start, stop = _trimmed_frames(power, top_db)
         cc = cc[start:stop]

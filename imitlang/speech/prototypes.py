@@ -460,7 +460,7 @@ def encoder_from_settings(settings: dict):
 
 
 def warm_up() -> None:
-    """Load what hearing needs (librosa and the SciPy it imports, the compiled DTW from numba's cache) by learning
+    """Load what hearing needs (SciPy's FFT and distances, soxr, the compiled DTW from numba's cache) by learning
     prototypes of three short noises: a process that will hear calls it on a thread while it waits, so that its
     first real sounds wait only for their own work."""
     rng = np.random.default_rng(0)
