@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from imitlang.evaluation.metrics import adjusted_rand_index, reproduction_quality
-from imitlang.world.shapes import outline, shape_scale, stroke, winding_angle
+from imitlang.world.shapes import distance_to_outline, outline, shape_scale, stroke, winding_angle
 
 
 def test_adjusted_rand_index():
@@ -21,6 +21,33 @@ def test_winding_and_outline_direction():
     assert abs(winding_angle(np.vstack([ccw, ccw[:1]]), (0, 0)) - 2 * np.pi) < 1e-9
     cw = outline("square", 2.0, (1, 1), "cw")
     assert abs(winding_angle(np.vstack([cw, cw[:1]]), (1, 1)) + 2 * np.pi) < 1e-9
+
+
+def _broadcast_distance(points, outline_points, closed):
+    """The distance to a polyline by broadcasting every point against every segment (the plain formula)."""
+    a = outline_points if closed else outline_points[:-1]
+    b = np.roll(outline_points, -1, axis=0) if closed else outline_points[1:]
+    ab = b - a
+    ap = points[:, None, :] - a[None, :, :]
+    t = np.clip(np.einsum("pvd,vd->pv", ap, ab) / np.maximum(np.einsum("vd,vd->v", ab, ab), 1e-300), 0.0, 1.0)
+    return np.min(np.linalg.norm(points[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=2), axis=1)
+
+
+def test_distance_to_outline_is_the_plain_formula_bit_for_bit():
+    """The compiled distance gives the broadcast formula's values exactly, for closed outlines and open strokes
+    of every shape; by hand: a vertex, a point on an edge, a point beyond an open stroke's end."""
+    rng = np.random.default_rng(7)
+    for trial in range(100):
+        shape = ["circle", "square", "triangle", "pentagon", "figure_eight"][trial % 5]
+        ideal = outline(shape, rng.uniform(0.1, 2.0), rng.normal(size=2), "ccw", int(rng.integers(3, 500)))
+        points = 2.0 * rng.normal(size=(int(rng.integers(1, 300)), 2))
+        for closed in (True, False):
+            np.testing.assert_array_equal(distance_to_outline(points, ideal, closed),
+                                          _broadcast_distance(points, ideal, closed))
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    np.testing.assert_allclose(distance_to_outline(np.array([[0.0, 0.0], [0.5, 0.2], [-0.3, 0.5]]), square),
+                               [0.0, 0.2, 0.3], atol=1e-15)
+    assert distance_to_outline(np.array([[0.0, 2.0]]), square, closed=False)[0] == pytest.approx(1.0)
 
 
 TRIANGLE_SCALE = 1.0 / np.sqrt(3)  # shape_scale("triangle", 1.0)

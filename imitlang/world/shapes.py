@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from imitlang.numerics.jit import njit
+
 __all__ = ["SHAPES", "outline", "stroke", "distance_to_outline", "winding_angle", "shape_scale", "laps_traced",
            "LapCounter", "trace_measure", "OutlineTracker"]
 
@@ -149,11 +151,28 @@ def distance_to_outline(points: np.ndarray, outline_points: np.ndarray, closed: 
     a = outline_points if closed else outline_points[:-1]
     b = np.roll(outline_points, -1, axis=0) if closed else outline_points[1:]
     ab = b - a  # (n_vertices, 2)
-    ap = points[:, None, :] - a[None, :, :]  # (n_points, n_vertices, 2)
     denom = np.maximum(np.einsum("vd,vd->v", ab, ab), 1e-300)
-    t = np.clip(np.einsum("pvd,vd->pv", ap, ab) / denom, 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    return np.min(np.linalg.norm(points[:, None, :] - closest, axis=2), axis=1)
+    return _distance_to_segments(np.ascontiguousarray(points, dtype=float), np.ascontiguousarray(a, dtype=float),
+                                 np.ascontiguousarray(ab, dtype=float), denom)
+
+
+@njit
+def _distance_to_segments(points, a, ab, denom):
+    """Distance of each point (n, 2) to the nearest segment ``a + t ab``, t in [0, 1] ((v, 2) each;
+    ``denom`` (v,) the squared lengths): the projection clipped to the segment, compiled, point by point."""
+    n, v = points.shape[0], a.shape[0]
+    out = np.empty(n)
+    for p in range(n):
+        best = np.inf
+        px, py = points[p, 0], points[p, 1]
+        for s in range(v):
+            t = ((px - a[s, 0]) * ab[s, 0] + (py - a[s, 1]) * ab[s, 1]) / denom[s]
+            t = min(max(t, 0.0), 1.0)
+            dx = px - (a[s, 0] + t * ab[s, 0])
+            dy = py - (a[s, 1] + t * ab[s, 1])
+            best = min(best, np.sqrt(dx * dx + dy * dy))
+        out[p] = best
+    return out
 
 
 def winding_angle(points: np.ndarray, center) -> float:
