@@ -333,9 +333,14 @@ def test_the_dtw_distance_and_alignment_are_librosa_s():
         assert dtw_distance(x, y) == pytest.approx(distance, rel=1e-12, abs=1e-12)
 
 
+def _as_librosa(ours, theirs):
+    np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-6 * max(float(np.abs(theirs).max(initial=0.0)), 1e-30))
+
+
 def test_the_analysis_is_librosa_s_value_for_value():
-    """Resampling, the STFT, the filter bank, dB and the DCT give what librosa gives, bit for bit, at every rate
-    a source uses, for empty, short, silent and loud waves."""
+    """Resampling, the STFT, the filter bank, dB and the DCT give what librosa gives at every rate a source uses,
+    for empty, short, silent and loud waves: the same operations (bit for bit with the versions of
+    docs/speech.md; to float32 rounding here, so that a new librosa or NumPy build cannot fail this)."""
     import librosa
 
     from imitlang.speech import mfcc
@@ -349,30 +354,52 @@ def test_the_analysis_is_librosa_s_value_for_value():
         resampled = mfcc.resample(wave, rate)
         if rate != mfcc.COMMON_RATE and wave.size:
             expected = librosa.resample(wave, orig_sr=rate, target_sr=mfcc.COMMON_RATE, res_type="soxr_hq")
-            np.testing.assert_array_equal(resampled, expected)
+            _as_librosa(resampled, expected)
             assert resampled.dtype == np.float32
         padded = np.concatenate([resampled, np.zeros(mfcc.N_FFT + 9 * mfcc.HOP, dtype=np.float32)])
         spectrum = mfcc.stft(padded)
         expected = librosa.stft(padded, n_fft=mfcc.N_FFT, hop_length=mfcc.HOP, center=False)
-        np.testing.assert_array_equal(spectrum, expected)
+        _as_librosa(spectrum, expected)
         assert spectrum.dtype == expected.dtype
         power, mel = mfcc.band_powers(wave, rate)
-        np.testing.assert_array_equal(mfcc.power_to_db(mel), librosa.power_to_db(mel, ref=1.0, amin=1e-10,
+        _as_librosa(mfcc.power_to_db(mel), librosa.power_to_db(mel, ref=1.0, amin=1e-10,
                                                                                   top_db=None))
-        np.testing.assert_array_equal(
+        _as_librosa(
             mfcc.mfcc_trajectory(wave, rate, drop_c0=False, mean_normalise=False, variance_normalise=False,
                                  trim=False),
             librosa.feature.mfcc(S=librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None), n_mfcc=13).T)
     for n_mels in (13, 24, 40, 64):
         expected = librosa.filters.mel(sr=mfcc.COMMON_RATE, n_fft=mfcc.N_FFT, n_mels=n_mels, fmin=20.0,
                                        fmax=mfcc.FMAX)
-        np.testing.assert_array_equal(mfcc.mel_filters(n_mels), expected)
+        _as_librosa(mfcc.mel_filters(n_mels), expected)
         assert mfcc.mel_filters(n_mels).dtype == expected.dtype
 
 
+def test_the_room_s_filters_are_scipy_s():
+    """The room noise's low-pass and the reverberation's convolution give what scipy.signal's lfilter and
+    fftconvolve give (the same operations; to rounding here, so that a new SciPy or NumPy build cannot fail
+    this), for sizes from one sample up, a float32 wave against a float64 response as the synthesizer has."""
+    from scipy.signal import fftconvolve, lfilter
+
+    from imitlang.speech.sound import one_pole_lowpass
+    from imitlang.speech.sources import convolve
+
+    rng = np.random.default_rng(6)
+    for _ in range(60):
+        x = rng.standard_normal(int(rng.integers(1, 30000)))
+        np.testing.assert_allclose(one_pole_lowpass(x, 0.95), lfilter([1.0 - 0.95], [1.0, -0.95], x),
+                                   rtol=1e-12, atol=1e-12)
+        wave = (0.3 * rng.standard_normal(int(rng.integers(1, 30000)))).astype(np.float32)
+        response = rng.standard_normal(int(rng.integers(1, 4000)))
+        expected = fftconvolve(wave, response)
+        np.testing.assert_allclose(convolve(wave, response), expected, rtol=0,
+                                   atol=1e-12 * np.abs(expected).max())
+    assert convolve(np.zeros(0), np.ones(3)).size == 0
+
+
 def test_hearing_does_not_import_librosa():
-    """A process that hears (the encoder learning prototypes and encoding a word) never imports librosa, whose
-    import compiles numba functions for seconds."""
+    """A process that hears (the encoder learning prototypes, a synthesized utterance in its room) imports
+    neither librosa, whose import compiles numba functions for seconds, nor scipy.signal (about a second)."""
     import subprocess
     import sys
 
@@ -382,6 +409,8 @@ def test_hearing_does_not_import_librosa():
             "warm_up()\n"
             "rng = np.random.default_rng(0)\n"
             "SpeechEncoder().fit([Sound(rng.normal(0, .1, 8000).astype(np.float32), 8000) for _ in range(6)], rng)\n"
+            "from imitlang.speech.sources import SynthesizerSource\n"
+            "SynthesizerSource(cache=False).utterance('flower', rng)\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('librosa', 'scipy.signal')))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip() == "[]", out.stdout

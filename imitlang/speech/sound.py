@@ -4,6 +4,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from imitlang.numerics.jit import njit
+
 from .mfcc import check_wave
 
 
@@ -64,14 +66,12 @@ def room_noise(n_samples, level_dbfs, rng):
     -------
     noise : array, shape (n_samples,), float32
     """
-    from scipy.signal import lfilter  # scipy.signal takes a second to import: only when used
-
     white = rng.standard_normal(n_samples + 64)
 
     # one-pole low-pass mixed with white: more energy at low frequencies
     a = 0.95
 
-    lp = lfilter([1.0 - a], [1.0, -a], white)
+    lp = one_pole_lowpass(white, a)
     out = 0.3 * white + 3.0 * lp
     out = out[64:]
     rms = np.sqrt(np.mean(out ** 2)) if n_samples else 1.0
@@ -100,3 +100,29 @@ def make_silence(rng, sample_rate, duration_range=(0.5, 1.0), level_range_dbfs=(
     wave = room_noise(int(round(duration * sample_rate)), level, rng)
     return Sound(wave, sample_rate, None, None, "silence",
                  {"duration_s": round(duration, 4), "noise_dbfs": round(level, 2)})
+
+
+@njit
+def one_pole_lowpass(x, a):
+    """The one-pole low-pass ``y[n] = (1 - a) x[n] + a y[n-1]`` from rest, compiled.
+
+    As ``scipy.signal.lfilter([1 - a], [1, -a], x)`` computes it (its
+    transposed direct form, value for value), without importing
+    ``scipy.signal``, which takes about a second.
+
+    Parameters
+    ----------
+    x : array, shape (n,), float64
+    a : float
+        The pole, in [0, 1).
+
+    Returns
+    -------
+    y : array, shape (n,), float64
+    """
+    y = np.empty_like(x)
+    state = 0.0
+    for n in range(x.shape[0]):
+        y[n] = (1.0 - a) * x[n] + state
+        state = a * y[n]
+    return y

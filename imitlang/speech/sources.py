@@ -32,6 +32,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import scipy.fft
 import soundfile
 
 from . import espeak
@@ -528,8 +529,6 @@ class SynthesizerSource(SpeechSource):
             22,050 Hz, ``speaker`` = the espeak-ng voice, ``settings`` = the
             drawn voice, rate, pitch, gain, noise, pauses and reverb.
         """
-        from scipy.signal import fftconvolve  # scipy.signal takes a second to import: only when used
-
         self._check_word(word)
         voice = self.voices[int(rng.integers(len(self.voices)))]
         settings = {
@@ -554,7 +553,7 @@ class SynthesizerSource(SpeechSource):
             ir *= settings["reverb"] / np.sqrt(np.sum(ir ** 2))
             ir[0] += 1.0
 
-            dry = fftconvolve(dry, ir)[: dry.size + n_ir // 2]
+            dry = convolve(dry, ir)[: dry.size + n_ir // 2]
         pre = int(settings["pause_before_s"] * sr)
         post = int(settings["pause_after_s"] * sr)
         wave = np.concatenate([np.zeros(pre), dry, np.zeros(post)])
@@ -611,3 +610,30 @@ def make_source(kind, **options):
             raise ValueError("a 'directory' speech source needs a 'path' option")
         return WavDirectorySource(**options)
     raise ValueError(f"unknown speech source kind {kind!r}; expected 'synthesizer' or 'directory'")
+
+
+def convolve(a, b):
+    """The full linear convolution of two 1-D signals by FFT.
+
+    As ``scipy.signal.fftconvolve(a, b)`` computes it (the same FFT lengths
+    and operations, value for value), without importing ``scipy.signal``,
+    which takes about a second.
+
+    Parameters
+    ----------
+    a : array, shape (n,)
+    b : array, shape (m,)
+
+    Returns
+    -------
+    c : array, shape (n + m - 1,)
+    """
+    if a.size == 0 or b.size == 0:
+        return np.array([])
+    if a.shape[0] == 1 or b.shape[0] == 1:
+        return a * b
+    n = a.shape[0] + b.shape[0] - 1
+    n_fft = scipy.fft.next_fast_len(n, True)
+    spectrum_a = scipy.fft.rfftn(a, [n_fft], axes=[0])
+    spectrum_b = scipy.fft.rfftn(b, [n_fft], axes=[0])
+    return scipy.fft.irfftn(spectrum_a * spectrum_b, [n_fft], axes=[0])[:n]
