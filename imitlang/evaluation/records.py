@@ -41,7 +41,7 @@ __all__ = [
 class Record(BaseModel):
     """Base of every results record: unknown fields are an error."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", defer_build=True)
 
 
 class TaskRecord(Record):
