@@ -1,3 +1,23 @@
+"""``python -m imitlang``: the command line.
+
+A role the launcher starts (``router``, ``learner``, ``robot``,
+``demonstrator``, ``teacher``) has closed its session and its recording, and
+written what it writes, when its ``serve`` returns: it then ends at once,
+without the interpreter's teardown (freeing every object and extension,
+which took about half a second that the launcher waited for at the end of
+every run).
+"""
+
+import os
+import sys
+
 from imitlang.cli import main
 
-raise SystemExit(main())
+ROLES = ("router", "learner", "robot", "demonstrator", "teacher")
+
+code = main()
+if len(sys.argv) > 1 and sys.argv[1] in ROLES:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+raise SystemExit(code)

@@ -313,6 +313,7 @@ def serve(args) -> int:
         runner.spawn("learner", [*common, "--data-dir", str(data_dir / "learner")])
         runner.spawn("robot", common)
         router_listens(runner)
+        save_blueprint(parts_dir / "blueprint.rrd", run_id, framings_for(args))  # for the merge, while they work
         code = runner.supervise("demonstrator", timeout - (time.monotonic() - started))
         if code is None:
             print(f"[launcher] the run took more than {timeout} s; stopping it", file=sys.stderr, flush=True)
@@ -322,8 +323,7 @@ def serve(args) -> int:
         runner.procs["router"].send_signal(signal.SIGTERM)
         codes = {k: p.returncode for k, p in workers.items()}
         if code == 0 and all(c in (0, None) for c in codes.values()):  # the recordings are whole: merged while
-            save_blueprint(parts_dir / "blueprint.rrd", run_id, framings_for(args))  # the router stops
-            merge(runner.parts(), rrd)
+            merge(runner.parts(), rrd)  # the router stops
         _stop(runner.procs, runner.pgid, 10.0)
         codes = {k: p.returncode for k, p in runner.procs.items()}
         if code != 0 or any(c not in (0, None) for c in codes.values()):
