@@ -25,13 +25,13 @@ from __future__ import annotations
 import json
 import os
 import signal
-import threading
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
 from imitlang.evaluation.dataset import Scene
-from imitlang.evaluation.experiment import run_seed
+from imitlang.evaluation.experiment import run_seed, seed_material
 from imitlang.evaluation.metrics import adjusted_rand_index
 from imitlang.evaluation.records import EpisodeRecord, FailedRun, RunEpisodeRecord, RunRecord, write_json
 from imitlang.evaluation.roles import Choice, ExperimentObserver, FoundTasks, Lesson, Reproduction
@@ -39,7 +39,6 @@ from imitlang.evaluation.setup import experiment_setup
 from imitlang.io.protocol import Control, ProcessInfo, ProtocolError, StatusMessage, decode
 from imitlang.io.recording import Recorder
 from imitlang.speech.hearing import Hearing
-from imitlang.speech.prototypes import warm_up
 from imitlang.world.ideal_shape import IdealShape
 
 from .bus import ALL_REPLIES, Service, log
@@ -129,13 +128,22 @@ class RunObserver(ExperimentObserver):
                   + (f", after {done.attempts} attempts" if done.attempts > 1 else ""))
 
 
-def run(args, bus: Service, recorder: Recorder, finished: list[RunEpisodeRecord]) -> RunRecord:
+def prepare(args):
+    """The seed's setup and material (:func:`~imitlang.evaluation.experiment.seed_material`): what the
+    demonstrator makes before it needs the others, on a thread while it connects and they start."""
+    scenario, config, hearing = experiment_setup(args, args.seed)
+    return scenario, config, hearing, seed_material(scenario, args.seed, hearing, bool(args.incremental))
+
+
+def run(args, bus: Service, recorder: Recorder, finished: list[RunEpisodeRecord], prepared: Future) -> RunRecord:
     """The experiment for one seed over the bus; returns the results record.
 
     ``finished`` gets each finished episode as it comes, for the results of
-    a run that fails later.
+    a run that fails later; ``prepared`` is :func:`prepare`'s (its error,
+    if any, is raised here).
     """
-    scenario, config, hearing = experiment_setup(args, args.seed)
+    bus.state = "preparing the demonstrations"
+    scenario, config, hearing, material = prepared.result()
     keys = bus.keys
     watch = Watch(bus, args.grace)
     bus.state = "waiting for the learner and the robot"
@@ -150,7 +158,7 @@ def run(args, bus: Service, recorder: Recorder, finished: list[RunEpisodeRecord]
     robot = RemoteRobot(bus, watch, learner, args.attempts, args.episode_timeout, deadline)
     observer = RunObserver(bus, recorder, hearing, finished)
     record = run_seed(scenario, args.seed, config, hearing, observer, incremental=bool(args.incremental),
-                      roles=(learner, robot))
+                      roles=(learner, robot), material=material)
     moments = {**learner.moments, "write_out": time.time()}
     return RunRecord(**{**dict(record), "episodes": observer.finished}, status="complete", moments=moments,
                      episodes_redone=sum(e.attempts > 1 for e in observer.finished),
@@ -175,17 +183,18 @@ def _ignore(signals) -> None:
 def serve(args) -> int:
     """Run the demonstrator: the whole experiment of one seed; returns the exit code."""
     os.environ.setdefault("RERUN_ANALYTICS", "off")
-    if args.speech != "oracle":  # hearing's libraries loaded while the bus connects and the others come up
-        threading.Thread(target=warm_up, name="warm-up", daemon=True).start()
-    recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     code = 0
     previous = {s: signal.signal(s, _interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
+    preparing = ThreadPoolExecutor(1, thread_name_prefix="prepare")
+    prepared = preparing.submit(prepare, args)
+    preparing.shutdown(wait=False)
+    recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     with Service(ROLE, args.run_id, args.connect, 30000, args.auth) as bus:
         bus.announce()  # alive once its keys are declared
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
         finished: list[RunEpisodeRecord] = []
         try:
-            record = run(args, bus, recorder, finished)
+            record = run(args, bus, recorder, finished, prepared)
             if not any(p.role == ROLE for p in record.processes):
                 record.processes.append(bus.info)
             record.requests_asked_again = bus.requests_asked_again

@@ -12,6 +12,8 @@ the record is the same.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from imitlang.learning.multitask_learner import LearnerConfig
@@ -21,12 +23,39 @@ from imitlang.world.ideal_shape import IdealShape
 from imitlang.world.scenario import Scenario
 
 from .baselines import grouper
-from .dataset import make_demonstrations, make_scenes
+from .dataset import Scene, make_demonstrations, make_scenes
 from .records import SeedRecord
 from .roles import ExperimentObserver, LearnerRole, Lesson, LocalLearner, LocalRobot, RobotRole
 from .scoring import majority_labels, score_episode, seed_record
 
-__all__ = ["run_seed", "arrival_order"]
+__all__ = ["run_seed", "seed_material", "SeedMaterial", "arrival_order"]
+
+
+@dataclass(frozen=True)
+class SeedMaterial:
+    """What the demonstrator prepares for one seed before it teaches: the demonstrations in teaching order, the
+    sound heard with each (None for the oracle), the true task of each, and the scenes."""
+
+    lesson_demos: list
+    lesson_sounds: list | None
+    truth: list[str]
+    scenes: list[Scene]
+
+
+def seed_material(scenario: Scenario, seed: int, hearing: Hearing, incremental: bool = False) -> SeedMaterial:
+    """The demonstrations, their sounds and the scenes of one seed, drawn from its streams.
+
+    :func:`run_seed` draws them first; a demonstrator over the bus draws them
+    while the learner and the robot start (and passes them to
+    :func:`run_seed`), which gives the same seed.
+    """
+    streams = SeedStreams.from_seed(seed)
+    demos, plan = make_demonstrations(scenario, hearing, streams)
+    scenes = make_scenes(scenario, hearing, streams)
+    order = arrival_order(seed, len(demos), incremental)
+    heard = hearing.demonstration_sounds
+    return SeedMaterial([demos[i] for i in order], None if heard is None else [heard[i] for i in order],
+                        [plan[i].name for i in order], scenes)
 
 
 def arrival_order(seed: int, n_demonstrations: int, incremental: bool) -> np.ndarray:
@@ -52,6 +81,7 @@ def run_seed(
     method: str = "grouping",
     incremental: bool = False,
     roles: tuple[LearnerRole, RobotRole] | None = None,
+    material: SeedMaterial | None = None,
 ) -> SeedRecord:
     """The whole experiment for one seed; returns its results record.
 
@@ -78,6 +108,8 @@ def run_seed(
         The learner and the robot to talk to; by default
         :class:`~imitlang.evaluation.roles.LocalLearner` and
         :class:`~imitlang.evaluation.roles.LocalRobot` in this process.
+    material : SeedMaterial, optional
+        The seed's :func:`seed_material`, when already drawn.
     """
     observer = ExperimentObserver() if observer is None else observer
     if roles is None:
@@ -87,14 +119,9 @@ def run_seed(
         raise ValueError(f"method {method!r}: only the in-process learner groups with a baseline")
     learner, robot = roles
 
-    streams = SeedStreams.from_seed(seed)
-    demos, plan = make_demonstrations(scenario, hearing, streams)
-    scenes = make_scenes(scenario, hearing, streams)
-    order = arrival_order(seed, len(demos), incremental)
-    heard = hearing.demonstration_sounds
-    lesson = Lesson(seed, config, [demos[i] for i in order], None if heard is None else [heard[i] for i in order],
-                    len(scenes), incremental)
-    truth = [plan[i].name for i in order]
+    material = seed_material(scenario, seed, hearing, incremental) if material is None else material
+    scenes, truth = material.scenes, material.truth
+    lesson = Lesson(seed, config, material.lesson_demos, material.lesson_sounds, len(scenes), incremental)
     observer.lesson(lesson, truth)
     found = learner.learn(lesson)
     observer.grouped(found, truth)

@@ -52,7 +52,7 @@ class ProtocolError(ValueError):
 class Message(BaseModel):
     """Base of every message: unknown fields are an error."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", defer_build=True)
 
 
 class ProcessInfo(Message):
