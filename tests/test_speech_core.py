@@ -33,8 +33,9 @@ def test_mfcc_shape_and_rates():
     x = mfcc_trajectory(w, 16000)
     assert x.ndim == 2 and x.shape[1] == 13 and x.shape[0] >= 10
     assert np.all(np.isfinite(x))
-    import librosa
-    x8 = mfcc_trajectory(librosa.resample(w, orig_sr=16000, target_sr=8000), 8000)
+    import soxr
+
+    x8 = mfcc_trajectory(soxr.resample(w, 16000, 8000), 8000)
     assert abs(x8.shape[0] - x.shape[0]) <= 2
 
 
