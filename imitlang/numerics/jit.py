@@ -11,11 +11,12 @@ effect; if numba is already imported its configuration is set instead.
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from pathlib import Path
 
-__all__ = ["njit"]
+__all__ = ["njit", "Compiled"]
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     _cache = Path.home() / ".cache" / "imitlang" / "numba"
@@ -28,13 +29,56 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
         pass
 
 
-
 def njit(function):
-    """``numba.njit`` with the on-disk cache, no Python objects and no fast-math.
+    """``numba.njit`` with the on-disk cache, no Python objects and no fast-math, made when first called.
 
-    numba is imported here, when the first compiled function is defined, so
-    that importing this module for its cache folder alone costs nothing.
+    numba is imported (about a quarter of a second) and the function compiled
+    or loaded from the cache on its first call, not when it is defined: a
+    process that imports a module with compiled functions but never calls
+    them (the router, the launcher) does not import numba. A compiled
+    function may call another: numba types the other by its dispatcher.
+
+    Returns
+    -------
+    Compiled
+        Called as the function is.
     """
-    import numba
+    return Compiled(function)
 
-    return numba.njit(cache=True, nogil=True)(function)
+
+class Compiled:
+    """A function compiled by numba on its first call (:func:`njit`).
+
+    Parameters
+    ----------
+    function : callable
+        The Python function; ``py_func`` keeps it.
+    """
+
+    def __init__(self, function) -> None:
+        self.py_func = function
+        self._dispatcher = None
+        functools.update_wrapper(self, function)
+
+    @property
+    def dispatcher(self):
+        """The numba dispatcher, made (and numba imported) on first use."""
+        if self._dispatcher is None:
+            import numba
+
+            _register_type()
+            self._dispatcher = numba.njit(cache=True, nogil=True)(self.py_func)
+        return self._dispatcher
+
+    def __call__(self, *args):
+        return self.dispatcher(*args)
+
+
+@functools.cache
+def _register_type() -> None:
+    """Let numba type a :class:`Compiled` that a compiled function calls as its dispatcher."""
+    from numba.extending import typeof_impl
+
+    @typeof_impl.register(Compiled)
+    def _typeof_compiled(value, context):
+        return typeof_impl(value.dispatcher, context)
