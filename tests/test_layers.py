@@ -157,9 +157,9 @@ def test_imports_sit_at_the_top_of_their_module():
     assert not wrong, "\n".join(wrong)
 
 
-def _loaded_after(code: str) -> list[str]:
+def _loaded_after(code: str, watched=("zenoh", "rerun", "aiohttp")) -> list[str]:
     probe = (f"import sys\n{code}\n"
-             "print(' '.join(m for m in ('zenoh', 'rerun', 'aiohttp') if m in sys.modules))")
+             f"print(' '.join(m for m in {tuple(watched)!r} if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert done.returncode == 0, done.stderr
     return done.stdout.split()
@@ -169,6 +169,15 @@ def test_import_imitlang_and_the_experiment_load_no_bus_nor_recordings():
     assert _loaded_after("import imitlang") == []
     assert _loaded_after("import imitlang.cli; imitlang.cli.build_parser()") == []
     assert _loaded_after("import imitlang.evaluation.experiment, imitlang.evaluation.sweep") == []
+
+
+def test_numba_is_imported_by_the_first_compiled_call_only():
+    """The router and the launcher import modules with compiled functions and never call one: numba (a quarter
+    of a second) is not imported for them; a compiled function that calls another compiles."""
+    assert _loaded_after("import imitlang.services.router, imitlang.world.shapes", ("numba",)) == []
+    code = ("import numpy as np\nfrom imitlang.learning.gmm import fit_gmm\n"
+            "fit_gmm(np.random.default_rng(0).normal(size=(40, 3)), 2, np.random.default_rng(1))")
+    assert _loaded_after(code, ("numba",)) == ["numba"]
 
 
 def test_a_public_name_of_imitlang_is_found_where_it_is_said_to_be():
