@@ -16,6 +16,22 @@ def test_adjusted_rand_index():
     assert abs(adjusted_rand_index([0, 0, 0, 1, 1, 1], [0, 0, 1, 1, 2, 2]) - expected) < 1e-12
 
 
+def test_adjusted_rand_index_is_scikit_learn_s():
+    """The same value as sklearn.metrics.adjusted_rand_score on random labelings, string and integer labels,
+    one item up; two labelings of different lengths are refused."""
+    from sklearn.metrics import adjusted_rand_score
+
+    rng = np.random.default_rng(8)
+    for trial in range(300):
+        n = int(rng.integers(1, 60))
+        truth, found = rng.integers(0, int(rng.integers(1, 8)), n), rng.integers(0, int(rng.integers(1, 8)), n)
+        if trial % 3 == 0:
+            truth = np.array(list("abcdefg"))[truth]
+        assert adjusted_rand_index(truth, found) == adjusted_rand_score(truth, found)
+    with pytest.raises(ValueError, match="same items"):
+        adjusted_rand_index([0, 1], [0, 1, 2])
+
+
 def test_winding_and_outline_direction():
     ccw = outline("circle", 1.0, (0, 0), "ccw")
     assert abs(winding_angle(np.vstack([ccw, ccw[:1]]), (0, 0)) - 2 * np.pi) < 1e-9

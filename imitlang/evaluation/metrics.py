@@ -27,15 +27,39 @@ __all__ = ["adjusted_rand_index", "ReproductionQuality", "reproduction_quality"]
 def adjusted_rand_index(truth, predicted) -> float:
     """Adjusted Rand index of two labelings of the same items (Hubert and Arabie 1985).
 
-    1 for the same partition, about 0 for a random one
-    (``sklearn.metrics.adjusted_rand_score``).
-    """
-    from sklearn.metrics import adjusted_rand_score  # scikit-learn takes seconds to import: only when asked
+    1 for the same partition, about 0 for a random one. Computed from the
+    pairs of items, in integers, as ``sklearn.metrics.adjusted_rand_score``
+    does (the same value), without importing scikit-learn (most of a second).
 
+    Parameters
+    ----------
+    truth, predicted : array-like, shape (n_items,)
+        Labels of any kind.
+
+    References
+    ----------
+    .. [1] Hubert, L., Arabie, P. (1985). Comparing partitions. Journal of
+       Classification 2(1).
+    """
     truth, predicted = np.asarray(truth), np.asarray(predicted)
-    if truth.shape != predicted.shape:
+    if truth.shape != predicted.shape or truth.ndim != 1:
         raise ValueError("both labelings must label the same items")
-    return float(adjusted_rand_score(truth, predicted))
+    n = len(truth)
+    if n == 0:
+        return 1.0
+    rows = np.unique(truth, return_inverse=True)[1].ravel()
+    columns = np.unique(predicted, return_inverse=True)[1].ravel()
+    contingency = np.zeros((rows.max() + 1, columns.max() + 1), dtype=np.int64)
+    np.add.at(contingency, (rows, columns), 1)
+    same_in_both = int((contingency ** 2).sum())
+    same_in_truth_only = int((contingency.T @ contingency.sum(axis=1)).sum()) - same_in_both
+    same_in_predicted_only = int((contingency @ contingency.sum(axis=0)).sum()) - same_in_both
+    together, apart = same_in_both - n, n * n - same_in_predicted_only - same_in_truth_only - same_in_both
+    if same_in_truth_only == 0 and same_in_predicted_only == 0:
+        return 1.0
+    return 2.0 * (together * apart - same_in_truth_only * same_in_predicted_only) / (
+        (together + same_in_truth_only) * (same_in_truth_only + apart)
+        + (together + same_in_predicted_only) * (same_in_predicted_only + apart))
 
 
 @dataclass(frozen=True)
