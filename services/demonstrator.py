@@ -102,8 +102,6 @@ class RunObserver(ExperimentObserver):
             "```\n" + json.dumps(self.hearing.description(), indent=1, default=str) + "\n```")
 
     def grouped(self, found: FoundTasks, truth: list[str]) -> None:
-        environment = self.hearing.environment_sounds
-        self.recorder.sounds([s.wave for s in environment], [f"env_{i:03d}" for i in range(len(environment))])
         self.labels, self.truth = [int(v) for v in found.labels], list(truth)
         log(ROLE, f"learner found {found.n_tasks} tasks, ARI {adjusted_rand_index(truth, found.labels):.3f}")
 
@@ -128,11 +126,15 @@ class RunObserver(ExperimentObserver):
                   + (f", after {done.attempts} attempts" if done.attempts > 1 else ""))
 
 
-def prepare(args):
-    """The seed's setup and material (:func:`~imitlang.evaluation.experiment.seed_material`): what the
-    demonstrator makes before it needs the others, on a thread while it connects and they start."""
+def prepare(args, recorder: Recorder):
+    """The seed's setup and material (:func:`~imitlang.evaluation.experiment.seed_material`), the environment
+    sounds recorded: what the demonstrator makes before it needs the others, on a thread while it connects and
+    they start."""
     scenario, config, hearing = experiment_setup(args, args.seed)
-    return scenario, config, hearing, seed_material(scenario, args.seed, hearing, bool(args.incremental))
+    material = seed_material(scenario, args.seed, hearing, bool(args.incremental))
+    environment = hearing.environment_sounds
+    recorder.sounds([s.wave for s in environment], [f"env_{i:03d}" for i in range(len(environment))])
+    return scenario, config, hearing, material
 
 
 def run(args, bus: Service, recorder: Recorder, finished: list[RunEpisodeRecord], prepared: Future) -> RunRecord:
@@ -185,10 +187,10 @@ def serve(args) -> int:
     os.environ.setdefault("RERUN_ANALYTICS", "off")
     code = 0
     previous = {s: signal.signal(s, _interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
-    preparing = ThreadPoolExecutor(1, thread_name_prefix="prepare")
-    prepared = preparing.submit(prepare, args)
-    preparing.shutdown(wait=False)
     recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
+    preparing = ThreadPoolExecutor(1, thread_name_prefix="prepare")
+    prepared = preparing.submit(prepare, args, recorder)
+    preparing.shutdown(wait=False)
     with Service(ROLE, args.run_id, args.connect, 30000, args.auth) as bus:
         bus.announce()  # alive once its keys are declared
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
