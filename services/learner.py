@@ -5,7 +5,10 @@ Queryables (answered from the main thread, one reply each):
 ``learner/learn`` (replies :class:`LearnResult`), ``scene/*`` (replies
 :class:`SelectionMessage`) and ``status/learner``. Subscriptions:
 ``robot/state`` (answered with ``robot/command`` for the same tick) and
-``control``. It never sees the task a scene is set for.
+``control``. It never sees the task a scene is set for. While the robot
+moves, it works out the next tick's command for the state the robot should
+reach, and sends it when exactly that state arrives
+(:meth:`LearnerService._prepare_next`): the same commands, sooner.
 
 It hears for itself (paper II-A): when the setup carries speech-encoder
 settings it learns the speech prototypes from the environment sounds it was
@@ -29,10 +32,11 @@ in one line, and sent again by the demonstrator (:meth:`LearnerService.restore`)
 
 from __future__ import annotations
 
+import copy
 import json
 import threading
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -53,10 +57,14 @@ from imitlang.io.protocol import (
 )
 from imitlang.io.recording import Recorder
 from imitlang.learning.demonstration import Demonstration, context_vector
+from imitlang.learning.ilogmr import ILOGMR, LocalPrediction
+from imitlang.learning.ilogmr import warm_up as warm_up_reproduction
 from imitlang.learning.multitask_learner import Learner, learner_config
+from imitlang.learning.policy import VELOCITY_WINDOW, causal_velocity
 from imitlang.numerics.seeds import SeedStreams
 from imitlang.speech.hearing import DemonstrationSounds
-from imitlang.speech.prototypes import encoder_from_settings, warm_up
+from imitlang.speech.prototypes import encoder_from_settings
+from imitlang.speech.prototypes import warm_up as warm_up_hearing
 from imitlang.speech.sound import Sound
 
 from .bus import Service
@@ -79,6 +87,37 @@ def _has_utterance(payload: bytes) -> bool:
 def _sound(utterance) -> Sound:
     """The :class:`~imitlang.speech.sound.Sound` of a message's utterance."""
     return Sound(np.asarray(utterance.samples, np.float32), utterance.sample_rate)
+
+
+def _state_key(hand: np.ndarray, velocity: np.ndarray, object_position: np.ndarray) -> bytes:
+    """What a control step is worked out from, as bytes: equal only for bit-identical states."""
+    return hand.tobytes() + velocity.tobytes() + object_position.tobytes()
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A control step worked out before its robot state arrived, for the state the robot was expected to reach.
+
+    Attributes
+    ----------
+    policy : ILOGMR
+        The policy that stepped (the episode's).
+    episode, attempt, tick : int
+        The tick it answers.
+    state : bytes
+        The expected hand, velocity and object position (:func:`_state_key`).
+    prediction : LocalPrediction
+    draws_after : dict
+        The state of the policy's generator once the step has drawn its EM start.
+    """
+
+    policy: ILOGMR
+    episode: int
+    attempt: int
+    tick: int
+    state: bytes
+    prediction: LocalPrediction
+    draws_after: dict
 
 
 class LearnerService:
@@ -104,6 +143,9 @@ class LearnerService:
         self.selection: SelectionMessage | None = None
         self.policy = None
         self.commands: dict[int, RobotCommand] = {}
+        self.recent_hands: list[np.ndarray] = []  # the episode's last hand positions, for the velocity ahead
+        self.prepared: Prepared | None = None
+        self.draws_ahead: np.random.Generator | None = None  # takes the draws of a step worked out ahead
         self.stopped = False
         bus.status_extra = lambda: dict(sounds=len(self.sounds), demonstrations=len(self.demos),
                                         tasks_found=len(self.tasks) if self.learned is not None else None,
@@ -462,6 +504,7 @@ class LearnerService:
         selection = self.learner.select(context, sounds)
         # a fresh policy with the episode's own EM starts: a redone episode reproduces the same path
         self.policy = self.learner.policy(selection.task, scene.episode)
+        self.draws_ahead = copy.deepcopy(self.policy.rng)
         self.episode, self.attempt = scene.episode, scene.attempt
         self.commands = {}
         self.bus.state = f"reproducing episode {scene.episode}"
@@ -484,29 +527,81 @@ class LearnerService:
         if state.tick != len(self.commands):
             self.bus.reject(item, f"tick {state.tick} out of order, expected {len(self.commands)}", "order")
             return
-        hand = np.array(state.hand)
+        hand, velocity, object_position = (np.array(state.hand), np.array(state.velocity),
+                                           np.array(state.object_position))
         if state.tick == 0:
-            task, framing, scores = self._selection_record
-            text = (f"**episode {state.episode}**: selected task **{task}**, framing **{framing}**\n\n"
-                    + "\n".join(f"- log R of task {t}: {s:.1f}" for t, s in enumerate(scores)))
-            everything = np.arange(len(self.policy.inputs))
-            self.recorder.selection(state.episode, state.step, text,
-                                    self.policy.in_scene(everything, np.array(state.object_position)), task, framing)
-        prediction = self.policy.step(hand, np.array(state.velocity), np.array(state.object_position))
+            self._record_selection(state.episode, state.step, object_position)
+        prediction = self._prepared_step(state, _state_key(hand, velocity, object_position))
+        if prediction is None:
+            prediction = self.policy.step(hand, velocity, object_position)
         command = RobotCommand(episode=state.episode, attempt=state.attempt, tick=state.tick,
                                displacement=prediction.displacement.tolist(),
                                direction=prediction.direction.tolist(), amplitude=float(prediction.amplitude))
         self.commands[state.tick] = command
         self.bus.put(self.bus.keys.robot_command, command)
+        # recorded once the command is sent, while the robot moves
         self.recorder.prediction(state.episode, state.tick, state.step, hand, prediction.direction,
-                                 prediction.amplitude,
-                                 self.policy.in_scene(prediction.neighbours, np.array(state.object_position)))
+                                 prediction.amplitude, self.policy.in_scene(prediction.neighbours, object_position))
+        self._prepare_next(state, hand, object_position, prediction)
+
+    def _prepared_step(self, state: RobotState, key: bytes) -> LocalPrediction | None:
+        """The step worked out ahead for this state, if it was (the same tick, bit for bit the same state).
+
+        Taken, it leaves the policy's generator as the step itself would: past this tick's draws.
+        """
+        prepared, self.prepared = self.prepared, None
+        if (prepared is None or prepared.policy is not self.policy or key != prepared.state
+                or (prepared.episode, prepared.attempt, prepared.tick) != (state.episode, state.attempt, state.tick)):
+            return None
+        self.policy.rng.bit_generator.state = prepared.draws_after
+        return prepared.prediction
+
+    def _prepare_next(self, state: RobotState, hand: np.ndarray, object_position: np.ndarray,
+                      prediction: LocalPrediction) -> None:
+        """Work out the next tick's step while the robot moves, for the state it should reach.
+
+        The robot applies the command as is (paper III-A: the low-level
+        controller is assumed), so its next hand position is this one plus
+        the displacement, and its velocity that of the hand's last positions
+        (:func:`~imitlang.learning.policy.causal_velocity`). The step draws on
+        a copy of the policy's generator, which the policy's own takes over
+        only if the state that arrives is that one (:meth:`_prepared_step`);
+        any other state is stepped from when it arrives, with the same draws,
+        so the commands, the draws and the recording are those of stepping
+        from each state as it comes.
+        """
+        previous = self.recent_hands[-VELOCITY_WINDOW:] if state.tick > 0 else []
+        self.recent_hands = previous + [hand]
+        expected_hand = hand + prediction.displacement
+        expected_velocity = causal_velocity(np.array(self.recent_hands + [expected_hand]))
+        self.draws_ahead.bit_generator.state = self.policy.rng.bit_generator.state
+        try:
+            ahead = self.policy.step(expected_hand, expected_velocity, object_position, rng=self.draws_ahead)
+        except Exception:  # noqa: BLE001 - stepped again from the state that arrives, which reports any error
+            return
+        self.prepared = Prepared(self.policy, state.episode, state.attempt, state.tick + 1,
+                                 _state_key(expected_hand, expected_velocity, object_position), ahead,
+                                 self.draws_ahead.bit_generator.state)
+
+    def _record_selection(self, episode: int, step: int, object_position: np.ndarray) -> None:
+        """Record the task and framing selected for ``episode``, and the task's data in its scene."""
+        task, framing, scores = self._selection_record
+        text = (f"**episode {episode}**: selected task **{task}**, framing **{framing}**\n\n"
+                + "\n".join(f"- log R of task {t}: {s:.1f}" for t, s in enumerate(scores)))
+        everything = np.arange(len(self.policy.inputs))
+        self.recorder.selection(episode, step, text, self.policy.in_scene(everything, object_position), task, framing)
+
+
+def warm_up() -> None:
+    """Load what the learner will need while it waits for the demonstrator: hearing's libraries and
+    compiled code, then ILO-GMR's compiled EM and GMR. Its first heard demonstration then waits only for the
+    speech prototypes themselves, and its first control step only for its own work."""
+    warm_up_hearing()
+    warm_up_reproduction()
 
 
 def serve(args) -> int:
     """Run the learner role until stopped; returns the exit code."""
-    # what hearing needs is loaded while the learner waits for the demonstrator: its first heard demonstration
-    # then waits only for the speech prototypes themselves
     threading.Thread(target=warm_up, name="warm-up", daemon=True).start()
     recorder = Recorder(args.run_id, args.record, viewer=args.viewer)
     deadline = time.monotonic() + args.lifetime

@@ -25,6 +25,7 @@ gone longer, or after ``--give-up`` seconds.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import deque
 
@@ -32,7 +33,9 @@ import numpy as np
 
 from imitlang.io.protocol import EpisodeOutcome, EpisodeSetup, RobotCommand, RobotState, encode
 from imitlang.io.recording import Recorder
+from imitlang.io.recording import warm_up as warm_up_recording
 from imitlang.world.control import Episode
+from imitlang.world.control import warm_up as warm_up_stop_rule
 from imitlang.world.simulated_robot import SimulatedRobot
 
 from .bus import Service
@@ -134,12 +137,16 @@ class RobotService:
         return self.commands.pop(key), ""
 
     def run_episode(self, setup: EpisodeSetup) -> EpisodeOutcome:
-        """Closed loop until the episode is over, or no command comes."""
+        """Closed loop until the episode is over, or no command comes.
+
+        Each tick is recorded once the next state is sent, while the learner works on its command.
+        """
         self.running = (setup.episode, setup.attempt)
         self.budget = setup.n_ticks
         self.bus.state = f"episode {setup.episode}"
         episode = Episode(SimulatedRobot(np.array(setup.hand_start), np.array(setup.object_position)),
                           setup.n_ticks, setup.stop_rule())
+        first_step = self.step
         ended_by, detail = None, ""
         while not episode.over:
             tick = episode.ticks
@@ -147,15 +154,18 @@ class RobotService:
             state = RobotState(episode=setup.episode, attempt=setup.attempt, tick=tick, step=self.step,
                                hand=hand.tolist(), velocity=velocity.tolist(), object_position=setup.object_position)
             self.bus.put(self.bus.keys.robot_state, state)
+            if tick > 0:
+                self._record_tick(setup, episode, tick - 1, first_step)
             command, detail = self._command(setup, tick, state)
             if command is None:
                 ended_by = "aborted" if detail.startswith("aborted") else "error"
                 log(ROLE, f"episode {setup.episode} (attempt {setup.attempt}): {detail}")
                 break
             episode.advance(np.array(command.displacement))
-            self.recorder.robot_tick(setup.episode, tick, self.step, episode.path, setup.object_position)
             self.step += 1
         path = episode.path
+        if episode.over:
+            self._record_tick(setup, episode, episode.ticks - 1, first_step)
         self.recorder.episode_end(setup.episode, len(path) - 1, self.step, path)
         self.step += 1  # a gap between episodes on the reproduction timeline
         self.commands = {k: v for k, v in self.commands.items() if k[:2] != self.running}
@@ -165,6 +175,18 @@ class RobotService:
         self.running = None
         self.bus.state = "idle"
         return outcome
+
+    def _record_tick(self, setup: EpisodeSetup, episode: Episode, tick: int, first_step: int) -> None:
+        """Record the robot after ``tick`` of the running episode, whose first tick was ``first_step``."""
+        self.recorder.robot_tick(setup.episode, tick, first_step + tick, episode.path[:tick + 2],
+                                 setup.object_position)
+
+
+def warm_up() -> None:
+    """Load what the robot's first episode would otherwise wait for, while it waits for it: the stop rule's
+    compiled code and the recording's archetypes."""
+    warm_up_stop_rule()
+    warm_up_recording()
 
 
 def serve(args) -> int:
@@ -182,6 +204,7 @@ def serve(args) -> int:
         bus.watch(k.alive("learner"))
         bus.state = "idle"
         bus.announce()  # alive once its keys are declared
+        threading.Thread(target=warm_up, name="warm-up", daemon=True).start()  # once up: it waits for episodes
         log(ROLE, f"up, pid {bus.info.pid}, run {args.run_id}")
         while not service.stopped and time.monotonic() < deadline:
             if service.peers.all_gone(("demonstrator", "teacher")):

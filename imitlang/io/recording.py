@@ -35,13 +35,13 @@ from rerun.chunk import ChunkStore, RrdReader  # noqa: E402
 
 __all__ = ["APP_ID", "Recorder", "blueprint", "episode_timeline", "palette", "save_blueprint", "send_blueprint", "load",
            "RecordedRun",
-           "RecordedEpisode"]
+           "RecordedEpisode", "warm_up"]
 
 APP_ID = "imitlang"
 PATH_EVERY = 4  # the growing hand path is re-logged every this many ticks
-#: Ticks of an entity kept before they are sent in one batch (``send_columns``): a log call per tick per entity
-#: costs more than the tick itself, and a live viewer still sees the robot move a fraction of a second behind.
-TICKS_PER_BATCH = 25
+#: Ticks of an entity kept before they are sent in one batch (``send_columns``): a send costs more than many
+#: ticks of the closed loop, and a live viewer still sees the robot move a fraction of a second behind.
+TICKS_PER_BATCH = 100
 _NEIGHBOURS, _DIRECTION, _HAND, _PATH = (0.012, (255, 140, 0)), (220, 30, 30), (0.03, (20, 160, 20)), (20, 160, 20)
 
 _TAB20 = np.array([
@@ -372,6 +372,17 @@ class Recorder:
             self.rec.flush()
             self.rec.disconnect()
             self.enabled = False
+
+
+def warm_up() -> None:
+    """Build, logging nothing, what the per-tick recording logs: Rerun loads an archetype's modules and
+    converters when the first one is made, which would otherwise be at the first tick of the first episode.
+    A process that will record episodes calls this on a thread while it waits."""
+    rr.Points2D([(0.0, 0.0)], radii=0.05, colors=(40, 40, 200))
+    for entity, row in (("reproduction/hand", np.zeros(2, np.float32)), ("reproduction/path", np.zeros((2, 2))),
+                        ("reproduction/neighbours", np.zeros((1, 2), np.float32)),
+                        ("reproduction/direction", (np.zeros(2, np.float32), np.zeros(2, np.float32)))):
+        _tick_columns(entity, [row])
 
 
 @dataclass

@@ -173,8 +173,12 @@ def _em_numpy(x, resp, ridge, max_iter, tol):
 
 @njit
 def _cholesky(a, out):
-    """Lower Cholesky factor of the symmetric positive-definite ``a`` (d, d) into ``out``."""
-    d = a.shape[0]
+    """Lower Cholesky factor of the symmetric positive-definite leading block of ``a`` into ``out`` (d, d).
+
+    The block is as large as ``out``: a covariance's input block (GMR, equation (3)) is factored in place,
+    without a copy.
+    """
+    d = out.shape[0]
     for j in range(d):
         s = a[j, j]
         for k in range(j):
@@ -189,112 +193,129 @@ def _cholesky(a, out):
             out[i, j] = 0.0
 
 
-@njit
-def log_density_compiled(x, mean, chol, log_det):
-    """Log of equation (1) at each row of ``x`` (n, d), given the Cholesky factor of the covariance."""
-    n, d = x.shape
-    out = np.empty(n)
-    z = np.empty(d)
-    const = d * np.log(2 * np.pi) + log_det
-    for i in range(n):
-        q = 0.0
-        for r in range(d):  # forward substitution: L z = x - mean
-            s = x[i, r] - mean[r]
-            for c in range(r):
-                s -= chol[r, c] * z[c]
-            z[r] = s / chol[r, r]
-            q += z[r] * z[r]
-        out[i] = -0.5 * (q + const)
-    return out
+# The compiled functions are loops over scalars, with no array expressions, NumPy reductions or allocations,
+# which numba compiles much more slowly; each sum runs from 0.0 in index order, as np.sum, np.cumsum and
+# np.mean add.
 
 
-@njit
 def _fit_compiled(x, first, uniforms, max_iter, tol, reg_covar):
-    """:func:`fit_gmm`, compiled: the ridge, the k-means++ start from the given draws, EM."""
+    """:func:`fit_gmm` from its draws, in compiled parts: the ridge, the k-means++ start, EM.
+
+    Returns (priors, means, covariances). The arrays are made here, and each part is called from here rather
+    than from another: numba compiles an allocation, and a compiled function inside another, slowly.
+    """
     n, d = x.shape
     k = len(uniforms) + 1
-    mean = np.zeros(d)
-    for i in range(n):
-        mean += x[i]
-    mean /= n
-    var = np.zeros(d)
-    for i in range(n):
-        var += (x[i] - mean) ** 2
-    var /= n
-    ridge = reg_covar * var + 1e-9 * (var.mean() + 1e-12)
-    # k-means++ seeds as kmeans_plusplus_start draws them (a seed with probability ~ d^2 is the first
-    # index whose normalised cumulative d^2 exceeds a uniform draw, as Generator.choice does)
-    seeds = np.empty(k, dtype=np.int64)
+    ridge, resp = np.empty(d), np.zeros((n, k))
+    priors, means, covariances = np.empty(k), np.empty((k, d)), np.empty((k, d, d))
+    _ridge(x, reg_covar, ridge)
+    _kmeans_plusplus(x, first, uniforms, np.empty(n), np.empty(n), np.empty(k, dtype=np.int64), resp)
+    _em_compiled(x, resp, ridge, max_iter, tol, priors, means, covariances, np.empty((n, d)), np.empty((d, d)),
+                 np.empty((k, n)))
+    return priors, means, covariances
+
+
+@njit
+def _ridge(x, reg_covar, ridge):
+    """The ridge of :func:`fit_gmm` into ``ridge`` (d,): ``reg_covar`` times each dimension's variance,
+    plus ``1e-9`` times (their mean plus ``1e-12``)."""
+    n, d = x.shape
+    total = 0.0
+    for a in range(d):
+        mean = 0.0
+        for i in range(n):
+            mean += x[i, a]
+        mean /= n
+        var = 0.0
+        for i in range(n):
+            t = x[i, a] - mean
+            var += t * t
+        var /= n
+        ridge[a] = var
+        total += var
+    floor = 1e-9 * (total / d + 1e-12)
+    for a in range(d):
+        ridge[a] = reg_covar * ridge[a] + floor
+
+
+@njit
+def _squared_distance(x, i, j):
+    """Squared Euclidean distance between the rows ``i`` and ``j`` of ``x``."""
+    s = 0.0
+    for a in range(x.shape[1]):
+        t = x[i, a] - x[j, a]
+        s += t * t
+    return s
+
+
+@njit
+def _kmeans_plusplus(x, first, uniforms, d2, cdf, seeds, resp):
+    """One-hot ``resp`` (n, k) of the k-means++ seeds as :func:`kmeans_plusplus_start` draws them.
+
+    A seed with probability proportional to d^2 is the first index whose normalised cumulative d^2
+    exceeds a uniform draw, as ``Generator.choice`` finds it. ``d2`` and ``cdf`` (n,) and ``seeds`` (k,)
+    are workspace.
+    """
+    n = x.shape[0]
+    k = len(seeds)
     seeds[0] = first
-    d2 = np.empty(n)
     for i in range(n):
-        d2[i] = np.sum((x[i] - x[first]) ** 2)
+        d2[i] = _squared_distance(x, i, first)
     for c in range(1, k):
-        total = d2.sum()
+        total = 0.0
+        for i in range(n):
+            total += d2[i]
         if total > 0:
-            cdf = np.cumsum(d2 / total)
-            cdf /= cdf[-1]
-            seeds[c] = np.searchsorted(cdf, uniforms[c - 1], side="right")
+            seeds[c] = _first_above(d2, total, uniforms[c - 1], cdf)
         else:  # every sample at the seeds already
             seeds[c] = min(int(uniforms[c - 1] * n), n - 1)
         for i in range(n):
-            d2[i] = min(d2[i], np.sum((x[i] - x[seeds[c]]) ** 2))
-    resp = np.zeros((n, k))
+            d2[i] = min(d2[i], _squared_distance(x, i, seeds[c]))
     for i in range(n):
         best, nearest = np.inf, 0
         for c in range(k):
-            dist = np.sum((x[i] - x[seeds[c]]) ** 2)
+            dist = _squared_distance(x, i, seeds[c])
             if dist < best:
                 best, nearest = dist, c
         resp[i, nearest] = 1.0
-    return _em_compiled(x, resp, ridge, max_iter, tol)
 
 
 @njit
-def _em_compiled(x, resp, ridge, max_iter, tol):
-    """:func:`_em_numpy`, compiled."""
+def _first_above(d2, total, u, cdf):
+    """The index a uniform draw ``u`` picks with probability proportional to ``d2``: the first whose
+    normalised cumulative share, written into ``cdf``, exceeds ``u`` (NumPy's binary search, ``side="right"``)."""
+    n = len(d2)
+    acc = 0.0
+    for i in range(n):
+        acc += d2[i] / total
+        cdf[i] = acc
+    last = cdf[n - 1]
+    for i in range(n):
+        cdf[i] /= last
+    lo, hi = 0, n
+    while lo < hi:
+        mid = lo + ((hi - lo) >> 1)
+        if np.isnan(u) or cdf[mid] <= u:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit
+def _em_compiled(x, resp, ridge, max_iter, tol, priors, means, covariances, centred, chol, log_joint):
+    """:func:`_em_numpy`, compiled, into ``priors`` (k,), ``means`` (k, d) and ``covariances`` (k, d, d);
+    ``resp`` (n, k) is updated in place, and ``centred`` (n, d), ``chol`` (d, d), ``log_joint`` (k, n) are
+    workspace."""
     n, d = x.shape
     k = resp.shape[1]
-    priors = np.empty(k)
-    means = np.empty((k, d))
-    covariances = np.empty((k, d, d))
-    centred = np.empty((n, d))
-    chol = np.empty((d, d))
-    log_joint = np.empty((k, n))
-    resp = resp.copy()
     previous = -np.inf
     for _ in range(max_iter):
-        for c in range(k):  # M step
-            weight = 1e-10
-            for i in range(n):
-                weight += resp[i, c]
-            priors[c] = weight / n
-            for j in range(d):
-                s = 0.0
-                for i in range(n):
-                    s += resp[i, c] * x[i, j]
-                means[c, j] = s / weight
-            cov = covariances[c]
-            cov[:, :] = 0.0
-            for i in range(n):
-                w = resp[i, c]
-                for a in range(d):
-                    centred[i, a] = x[i, a] - means[c, a]
-                for a in range(d):
-                    wa = w * centred[i, a]
-                    for b in range(a, d):
-                        cov[a, b] += wa * centred[i, b]
-            for a in range(d):
-                for b in range(a, d):
-                    cov[a, b] /= weight
-                    cov[b, a] = cov[a, b]
-                cov[a, a] += ridge[a]
+        for c in range(k):
+            _m_step(x, resp, ridge, c, priors, means, covariances[c], centred)
         for c in range(k):  # E step
             _cholesky(covariances[c], chol)
-            log_det = 0.0
-            for j in range(d):
-                log_det += 2.0 * np.log(chol[j, j])
-            log_joint[c] = np.log(priors[c]) + log_density_compiled(x, means[c], chol, log_det)
+            _log_joint(x, np.log(priors[c]), means[c], chol, centred, log_joint[c])
         likelihood = 0.0
         for i in range(n):
             top = log_joint[0, i]
@@ -311,4 +332,54 @@ def _em_compiled(x, resp, ridge, max_iter, tol):
         if likelihood - previous < tol:
             break
         previous = likelihood
-    return priors, means, covariances
+
+
+@njit
+def _m_step(x, resp, ridge, c, priors, means, cov, centred):
+    """The M step of component ``c``: its prior, mean and ridged covariance ``cov`` (d, d)."""
+    n, d = x.shape
+    weight = 1e-10
+    for i in range(n):
+        weight += resp[i, c]
+    priors[c] = weight / n
+    for j in range(d):
+        s = 0.0
+        for i in range(n):
+            s += resp[i, c] * x[i, j]
+        means[c, j] = s / weight
+    for a in range(d):
+        for b in range(d):
+            cov[a, b] = 0.0
+    for i in range(n):
+        w = resp[i, c]
+        for a in range(d):
+            centred[i, a] = x[i, a] - means[c, a]
+        for a in range(d):
+            wa = w * centred[i, a]
+            for b in range(a, d):
+                cov[a, b] += wa * centred[i, b]
+    for a in range(d):
+        for b in range(a, d):
+            cov[a, b] /= weight
+            cov[b, a] = cov[a, b]
+        cov[a, a] += ridge[a]
+
+
+@njit
+def _log_joint(x, log_prior, mean, chol, z, out):
+    """``log_prior`` plus the log of equation (1) at each row of ``x`` (n, d) into ``out`` (n,), given the
+    Cholesky factor of the covariance; ``z`` (n, d) is workspace."""
+    n, d = x.shape
+    log_det = 0.0
+    for j in range(d):
+        log_det += 2.0 * np.log(chol[j, j])
+    const = d * np.log(2 * np.pi) + log_det
+    for i in range(n):
+        q = 0.0
+        for r in range(d):  # forward substitution: L z = x - mean
+            s = x[i, r] - mean[r]
+            for c in range(r):
+                s -= chol[r, c] * z[i, c]
+            z[i, r] = s / chol[r, r]
+            q += z[i, r] * z[i, r]
+        out[i] = log_prior + -0.5 * (q + const)

@@ -47,7 +47,7 @@ def regress(gmm: GMM, x_query: np.ndarray, n_inputs: int, compiled: bool = True)
     x_query = np.asarray(x_query, dtype=float)
     single = x_query.ndim == 1
     if single and compiled:
-        return _regress_one(gmm.priors, gmm.means, gmm.covariances, x_query, int(n_inputs))
+        return _regress_one_of(gmm, x_query, int(n_inputs))
     xq = np.atleast_2d(x_query)
     i = slice(0, n_inputs)
     o = slice(n_inputs, None)
@@ -67,18 +67,31 @@ def regress(gmm: GMM, x_query: np.ndarray, n_inputs: int, compiled: bool = True)
     return v[0] if single else v
 
 
+def _regress_one_of(gmm: GMM, xq: np.ndarray, n_inputs: int) -> np.ndarray:
+    """:func:`_regress_one` on contiguous arrays, its workspace made here: numba compiles an allocation
+    slowly, and once per layout of its arguments."""
+    priors, means, covariances, xq = (np.ascontiguousarray(a, dtype=float)
+                                      for a in (gmm.priors, gmm.means, gmm.covariances, xq))
+    k, d = means.shape
+    out = np.empty(d - n_inputs)
+    _regress_one(priors, means, covariances, xq, n_inputs, np.empty((n_inputs, n_inputs)), np.empty((2, n_inputs)),
+                 np.empty(k), np.empty((k, d - n_inputs)), out)
+    return out
+
+
 @njit
-def _regress_one(priors, means, covariances, xq, n_inputs):
-    """Equations (2)-(4) at one query ``xq`` (n_inputs,), compiled."""
+def _regress_one(priors, means, covariances, xq, n_inputs, chol, zu, log_h, v, out):
+    """Equations (2)-(4) at one query ``xq`` (n_inputs,), compiled, into ``out`` (n_outputs,).
+
+    ``chol`` (n_inputs, n_inputs), ``zu`` (2, n_inputs), ``log_h`` (k,) and ``v`` (k, n_outputs) are
+    workspace. Loops over scalars, which numba compiles faster than array expressions; each sum runs from 0.0
+    in index order, as np.sum adds.
+    """
     k, d = means.shape
     n_out = d - n_inputs
-    chol = np.empty((n_inputs, n_inputs))
-    z = np.empty(n_inputs)
-    u = np.empty(n_inputs)
-    log_h = np.empty(k)
-    v = np.zeros((k, n_out))
+    z, u = zu[0], zu[1]
     for c in range(k):
-        _cholesky(np.ascontiguousarray(covariances[c, :n_inputs, :n_inputs]), chol)
+        _cholesky(covariances[c], chol)  # of the input block Sigma^xx
         q, log_det = 0.0, 0.0
         for r in range(n_inputs):  # L z = x_q - mu^x
             s = xq[r] - means[c, r]
@@ -99,10 +112,20 @@ def _regress_one(priors, means, covariances, xq, n_inputs):
             for j in range(n_inputs):
                 s += covariances[c, n_inputs + o, j] * u[j]
             v[c, o] = s
-    top = log_h.max()
-    h = np.exp(log_h - top)
-    h /= h.sum()
-    out = np.zeros(n_out)
-    for c in range(k):  # equation (4)
-        out += h[c] * v[c]
-    return out
+    # equation (4): h = exp(log_h - max(log_h)), h /= h.sum(), out = sum_c h_c v_c
+    top = log_h[0]
+    for c in range(1, k):  # the maximum, or the first NaN, as ndarray.max
+        if np.isnan(top):
+            break
+        if np.isnan(log_h[c]) or log_h[c] > top:
+            top = log_h[c]
+    total = 0.0
+    for c in range(k):
+        log_h[c] = np.exp(log_h[c] - top)
+        total += log_h[c]
+    for o in range(n_out):
+        out[o] = 0.0
+    for c in range(k):
+        h = log_h[c] / total
+        for o in range(n_out):
+            out[o] += h * v[c, o]

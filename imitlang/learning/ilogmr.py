@@ -8,7 +8,9 @@ the grouping buys.
 
 :meth:`ILOGMR.step` is the one control step of a reproduction: the
 in-process experiment (:func:`imitlang.world.control.reproduce`) and the learner
-service both call it, once per robot state.
+service both call it, once per robot state (the service ahead of the state,
+for the one it expects, on a copy of the policy's generator).
+:func:`warm_up` compiles its compiled parts before the first step.
 
 References
 ----------
@@ -35,7 +37,7 @@ from .framing import Framing
 from .gmm import fit_gmm
 from .gmr import regress
 
-__all__ = ["LocalPrediction", "ILOGMR"]
+__all__ = ["LocalPrediction", "ILOGMR", "warm_up"]
 
 
 @dataclass(frozen=True)
@@ -131,7 +133,8 @@ class ILOGMR:
         parts = [hand if o == "absolute" else hand - object_position for o in self.framing.origins]
         return np.concatenate([*parts, self.velocity_weight * np.asarray(velocity, dtype=float)])
 
-    def step(self, hand: np.ndarray, velocity: np.ndarray, object_position: np.ndarray) -> LocalPrediction:
+    def step(self, hand: np.ndarray, velocity: np.ndarray, object_position: np.ndarray,
+             rng: np.random.Generator | None = None) -> LocalPrediction:
         """One control step: the desired direction and amplitude at the current state.
 
         The N samples nearest the state in the task space, a GMM of M
@@ -147,12 +150,14 @@ class ILOGMR:
             Absolute hand position.
         velocity : array, shape (2,)
         object_position : array, shape (2,)
+        rng : numpy.random.Generator, optional
+            Draws the EM start instead of the policy's own ``rng`` (a step worked out ahead, on a copy of it).
         """
         xq = self.query(hand, velocity, object_position)
         if not np.all(np.isfinite(xq)):
             raise ValueError(f"state contains NaN or infinity: {xq}")
         neighbours = nearest_neighbours(self._tree, xq, self.n_neighbours)
-        gmm = fit_gmm(self._samples[neighbours], self.n_components, self.rng)
+        gmm = fit_gmm(self._samples[neighbours], self.n_components, self.rng if rng is None else rng)
         out = regress(gmm, xq, self.inputs.shape[1])
         norm = np.hypot(out[0], out[1])
         if norm < 1e-9:  # no preferred direction: follow the local data's mean
@@ -162,3 +167,20 @@ class ILOGMR:
         local_amplitude = self.outputs[neighbours, 2]
         amplitude = min(max(float(out[2]), float(local_amplitude.min())), float(local_amplitude.max()))
         return LocalPrediction(out[:2] / norm, amplitude, neighbours)
+
+
+def warm_up() -> None:
+    """Compile, or load from numba's cache, what a control step runs: one tiny EM fit and regression.
+
+    numba compiles :func:`~imitlang.learning.gmm.fit_gmm`'s and
+    :func:`~imitlang.learning.gmr.regress`'s compiled parts for the types of
+    their arguments on their first call, for seconds on a machine whose
+    cache is empty. The fit and the regression here pass arrays of the types
+    :meth:`ILOGMR.step` does, so that a process that will reproduce can call
+    this on a thread while it waits, and its first control step then waits
+    only for what is left.
+    """
+    rng = np.random.default_rng(0)
+    samples = rng.normal(size=(12, 5))
+    gmm = fit_gmm(samples, 2, rng)
+    regress(gmm, np.ascontiguousarray(samples[0, :3]), 3)

@@ -26,7 +26,8 @@ import numpy as np
 from .shapes import LapCounter, OutlineTracker
 from .simulated_robot import SimulatedRobot
 
-__all__ = ["EPISODE_LAPS", "STROKE_START", "STROKE_END", "CHECK_EVERY", "StopRule", "Episode", "Policy", "reproduce"]
+__all__ = ["EPISODE_LAPS", "STROKE_START", "STROKE_END", "CHECK_EVERY", "StopRule", "Episode", "Policy", "reproduce",
+           "warm_up"]
 
 #: An episode ends once the hand has gone this many times round the scene's shape (a cyclic shape) ...
 EPISODE_LAPS = 2.0
@@ -176,3 +177,17 @@ def reproduce(policy: Policy, episode: Episode, on_tick: Callable | None = None)
         if on_tick is not None:
             on_tick(tick, hand, prediction)
     return episode.path
+
+
+def warm_up() -> None:
+    """Compile, or load from numba's cache, what the stop rule runs: a rule checked once on a tiny path.
+
+    The distance of a path to its shape's outline
+    (:func:`imitlang.world.shapes.distance_to_outline`) is compiled, and numba
+    imported, on its first call, which would otherwise be at the first check
+    of the first episode. A process that will run episodes calls this on a
+    thread while it waits.
+    """
+    square = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    rule = StopRule(square, np.zeros(2), 1.0)
+    rule.done(rule.tracker(), square)
