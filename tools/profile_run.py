@@ -37,7 +37,14 @@ if _role is not None:
         _profile.disable()
         _profile.dump_stats(os.path.join(os.environ["IMITLANG_PROFILE_DIR"], f"{_role}-{os.getpid()}.prof"))
 
+    _exit = os._exit
+
+    def _write_and_exit(code):  # a role ends by os._exit (imitlang/__main__.py): no atexit
+        _write()
+        _exit(code)
+
     atexit.register(_write)
+    os._exit = _write_and_exit
 '''
 
 
