@@ -154,7 +154,7 @@ class ILOGMR:
             Draws the EM start instead of the policy's own ``rng`` (a step worked out ahead, on a copy of it).
         """
         xq = self.query(hand, velocity, object_position)
-        if not np.all(np.isfinite(xq)):
+        if not np.isfinite(xq).all():
             raise ValueError(f"state contains NaN or infinity: {xq}")
         neighbours = nearest_neighbours(self._tree, xq, self.n_neighbours)
         gmm = fit_gmm(self._samples[neighbours], self.n_components, self.rng if rng is None else rng)

@@ -62,12 +62,19 @@ class Compiled:
 
     @property
     def dispatcher(self):
-        """The numba dispatcher, made (and numba imported) on first use."""
+        """The numba dispatcher, made (and numba imported) on first use.
+
+        It then also takes this object's place in its module, so that the
+        module's own later calls go to it without this wrapper's call.
+        """
         if self._dispatcher is None:
             import numba
 
             _register_type()
             self._dispatcher = numba.njit(cache=True, nogil=True)(self.py_func)
+            module = sys.modules.get(self.py_func.__module__)
+            if module is not None and getattr(module, self.py_func.__name__, None) is self:
+                setattr(module, self.py_func.__name__, self._dispatcher)
         return self._dispatcher
 
     def __call__(self, *args):
