@@ -31,6 +31,7 @@ from imitlang.learning.gmm import fit_gmm  # noqa: E402
 from imitlang.learning.gmr import regress  # noqa: E402
 from imitlang.learning.multitask_learner import learner_config  # noqa: E402
 from imitlang.learning.policy import causal_velocity  # noqa: E402
+from imitlang.numerics.jit import Compiled  # noqa: E402
 from imitlang.numerics.seeds import SeedStreams  # noqa: E402
 from imitlang.services.learner import LearnerService  # noqa: E402
 from imitlang.services.local_bus import LocalBus  # noqa: E402
@@ -239,8 +240,11 @@ def test_ticks_sent_in_batches_are_the_rows_of_ticks_sent_one_by_one(tmp_path, m
 def _signatures(*modules) -> dict:
     """The signatures each compiled function of ``modules`` is compiled (or loaded) for in this process; one
     called only from compiled code may have none (it is in its caller's machine code)."""
-    return {(m.__name__, name): list(f.dispatcher.signatures) for m in modules for name, f in vars(m).items()
-            if hasattr(f, "dispatcher")}
+    def dispatcher(f):  # a Compiled not called yet, or the numba dispatcher that took its place once it was
+        return f.dispatcher if isinstance(f, Compiled) else f if hasattr(f, "signatures") else None
+
+    return {(m.__name__, name): list(dispatcher(f).signatures) for m in modules for name, f in vars(m).items()
+            if dispatcher(f) is not None}
 
 
 def test_the_learning_warm_up_compiles_what_a_control_step_runs(taught):
