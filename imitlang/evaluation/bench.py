@@ -59,8 +59,9 @@ they come with the ``bench`` and ``dev`` extras.
   demonstration's and scene's utterance; recorded words 1, 5, 9 as for ``speech_encode_ms``, named in
   ``speech_seed_utterances``): making the seed's demonstrations and scenes with that hearing, less with the
   oracle's;
-- ``evaluate_seed_s``: one paper2010 seed in this process after a warm-up
-  seed, synthesizer speech (hearing, grouping, 20 reproductions), its sounds
+- ``evaluate_seed_s``: one paper2010 seed in a fresh worker process (as
+  ``evaluate``'s and ``sweep``'s are, not this one, grown by the numbers
+  before) after a warm-up seed, synthesizer speech (hearing, grouping, 20 reproductions), its sounds
   in the cache of synthesized sounds (:mod:`imitlang.speech.synth_cache`);
   ``evaluate_seed_cold_s``, the same seed the first time, none of its sounds
   there;
@@ -72,10 +73,12 @@ they come with the ``bench`` and ``dev`` extras.
 from __future__ import annotations
 
 import json
+import multiprocessing
 import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from importlib.metadata import version
 from pathlib import Path
 
@@ -557,7 +560,8 @@ def run_bench(repeat: int = 20, seed: int = 0, quick: bool = False, json_path: s
     results.update(bench_speech(rng, few or (10 if quick else repeat)))
     results.update(bench_speech_seed())
     progress("one evaluate seed, its sounds not in the cache and then in it")
-    results.update(bench_evaluate_seed())
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as worker:
+        results.update(worker.submit(bench_evaluate_seed).result())
     results["run_seed0_s"], results["run_seed0_phases_s"] = None, None
     if not quick:
         progress("imitlang run --seed 0")
