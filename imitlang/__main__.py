@@ -3,9 +3,9 @@
 A role the launcher starts (``router``, ``learner``, ``robot``,
 ``demonstrator``, ``teacher``) has closed its session and its recording, and
 written what it writes, when its ``serve`` returns: it then ends at once,
-without the interpreter's teardown (freeing every object and extension,
-which took about half a second that the launcher waited for at the end of
-every run).
+without the interpreter's teardown (freeing every object and extension),
+which the launcher would wait for at the end of every run
+(``docs/benchmarks.md``).
 """
 
 import os

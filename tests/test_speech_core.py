@@ -400,7 +400,7 @@ def test_the_room_s_filters_are_scipy_s():
 
 def test_hearing_does_not_import_librosa():
     """A process that hears (the encoder learning prototypes, a synthesized utterance in its room) imports
-    neither librosa, whose import compiles numba functions for seconds, nor scipy.signal (about a second)."""
+    neither librosa, whose import compiles numba functions, nor scipy.signal, slow to import."""
     import subprocess
     import sys
 

@@ -29,7 +29,7 @@ def adjusted_rand_index(truth, predicted) -> float:
 
     1 for the same partition, about 0 for a random one. Computed from the
     pairs of items, in integers, as ``sklearn.metrics.adjusted_rand_score``
-    does (the same value), without importing scikit-learn (most of a second).
+    does (the same value), without importing scikit-learn for one formula.
 
     Parameters
     ----------

@@ -32,7 +32,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 def njit(function):
     """``numba.njit`` with the on-disk cache, no Python objects and no fast-math, made when first called.
 
-    numba is imported (about a quarter of a second) and the function compiled
+    numba is imported and the function compiled
     or loaded from the cache on its first call, not when it is defined: a
     process that imports a module with compiled functions but never calls
     them (the router, the launcher) does not import numba. A compiled

@@ -30,9 +30,9 @@ The analysis is librosa's (resampling by soxr in its high-quality mode, the
 STFT of a periodic Hann window, the Slaney mel filter bank, dB and the
 orthonormal DCT-II), computed here with NumPy, SciPy's FFT and soxr, value for
 value as librosa 0.11 computes it: librosa compiles dozens of numba functions
-when it is imported, which costs seconds in every process and most of a
-minute on a new installation (``docs/speech.md``, "Hearing without importing
-librosa"). ``tests/test_speech_core.py`` checks every step against librosa's.
+when it is imported, in every process and anew on each installation
+(``docs/speech.md``, "Hearing without importing librosa").
+``tests/test_speech_core.py`` checks every step against librosa's.
 
 References
 ----------

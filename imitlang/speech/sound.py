@@ -108,7 +108,7 @@ def one_pole_lowpass(x, a):
 
     As ``scipy.signal.lfilter([1 - a], [1, -a], x)`` computes it (its
     transposed direct form, value for value), without importing
-    ``scipy.signal``, which takes about a second.
+    ``scipy.signal``, slow to import (``docs/benchmarks.md``).
 
     Parameters
     ----------

@@ -617,7 +617,7 @@ def convolve(a, b):
 
     As ``scipy.signal.fftconvolve(a, b)`` computes it (the same FFT lengths
     and operations, value for value), without importing ``scipy.signal``,
-    which takes about a second.
+    slow to import (``docs/benchmarks.md``).
 
     Parameters
     ----------
