@@ -366,4 +366,4 @@ def test_a_demonstration_damaged_after_grouping_is_resent_the_learner_groups_aga
         assert code == 0, d.output()[-4000:]
         assert record["status"] == "complete" and same_results(record, undisturbed) == [], d.output()[-4000:]
         assert "teaching it again" in d.output()
-        assert record["episodes_redone"] >= 1
+        assert record["episodes_redone"] <= 1  # the episode the kill cut short, when it came during one

@@ -35,9 +35,11 @@ to ``$IMITLANG_SCREENSHOT`` when set (the README's picture:
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import io
 import json
 import os
+import signal
 import time
 import zipfile
 from pathlib import Path
@@ -45,7 +47,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser import CHROMIUM, BrowserError, Chromium
-from deployment import CpuHogs
+from deployment import CpuHogs, pids_matching
 from teach_session import TeachSession
 
 from imitlang.cli import main
@@ -223,6 +225,19 @@ async def download(browser, folder) -> Path:
     return next(folder.glob("*.zip"))
 
 
+@contextlib.contextmanager
+def robot_paused(session: TeachSession):
+    """The session's robot process stopped (SIGSTOP) for the ``with`` block: an episode it runs cannot end
+    meanwhile, however fast the closed loop."""
+    pids = [int(line.split()[0]) for line in pids_matching(str(session.out)) if " robot " in f" {line} "]
+    assert len(pids) == 1, pids
+    os.kill(pids[0], signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        os.kill(pids[0], signal.SIGCONT)
+
+
 async def teach_in_two_tabs(session: TeachSession, microphone, screenshot, downloads) -> dict:
     seen: dict = {"drawn": [], "shown": []}
     async with Chromium(fake_microphone=microphone, width=WIDE[0], height=WIDE[1]) as wide, \
@@ -268,13 +283,14 @@ async def teach_in_two_tabs(session: TeachSession, microphone, screenshot, downl
         await wide.click("#mode-ask")
         first = await reproduce(wide, "#said-mic")
         await wide.wait_for("robotPath().length > 0", 60, "the robot to move")
-        before = await wide.evaluate("[robotPath().length, document.querySelectorAll('#episodes li').length]")
-        await wide.click("#reproduce")  # while the robot moves
-        await wide.wait_for("document.getElementById('message').textContent.includes('still reproducing')", 30,
-                            "the refusal")
-        seen["second reproduce"] = [before, await wide.evaluate(
-            "[robotPath().length, document.querySelectorAll('#episodes li').length, latestEpisode().episode]"),
-            *await message(wide)]
+        with robot_paused(session):  # Reproduce again while the episode runs
+            before = await wide.evaluate("[robotPath().length, document.querySelectorAll('#episodes li').length]")
+            await wide.click("#reproduce")
+            await wide.wait_for("document.getElementById('message').textContent.includes('still reproducing')", 30,
+                                "the refusal")
+            seen["second reproduce"] = [before, await wide.evaluate(
+                "[robotPath().length, document.querySelectorAll('#episodes li').length, latestEpisode().episode]"),
+                *await message(wide)]
         seen["spoken"] = await episode_over(wide, first["episode"])
 
         await narrow.click("#mode-ask")
