@@ -40,6 +40,7 @@ import io
 import json
 import os
 import signal
+import threading
 import time
 import zipfile
 from pathlib import Path
@@ -226,15 +227,28 @@ async def download(browser, folder) -> Path:
 
 
 @contextlib.contextmanager
-def robot_paused(session: TeachSession):
-    """The session's robot process stopped (SIGSTOP) for the ``with`` block: an episode it runs cannot end
-    meanwhile, however fast the closed loop."""
+def robot_slowed(session: TeachSession, running: float = 0.01, paused: float = 0.09):
+    """The session's robot process let run ``running`` s in every ``running + paused`` (SIGSTOP, SIGCONT) for
+    the ``with`` block: an episode lasts ten times longer, so that a person's second Reproduce comes during it
+    however fast the closed loop is."""
     pids = [int(line.split()[0]) for line in pids_matching(str(session.out)) if " robot " in f" {line} "]
     assert len(pids) == 1, pids
-    os.kill(pids[0], signal.SIGSTOP)
+    done = threading.Event()
+
+    def throttle():
+        while not done.is_set():
+            os.kill(pids[0], signal.SIGSTOP)
+            done.wait(paused)
+            os.kill(pids[0], signal.SIGCONT)
+            done.wait(running)
+
+    thread = threading.Thread(target=throttle, daemon=True)
+    thread.start()
     try:
         yield
     finally:
+        done.set()
+        thread.join()
         os.kill(pids[0], signal.SIGCONT)
 
 
@@ -281,9 +295,9 @@ async def teach_in_two_tabs(session: TeachSession, microphone, screenshot, downl
         seen["tallest"] = [await geometry(wide), await geometry(narrow)]
 
         await wide.click("#mode-ask")
-        first = await reproduce(wide, "#said-mic")
-        await wide.wait_for("robotPath().length > 0", 60, "the robot to move")
-        with robot_paused(session):  # Reproduce again while the episode runs
+        with robot_slowed(session):  # Reproduce again while the episode runs
+            first = await reproduce(wide, "#said-mic")
+            await wide.wait_for("robotPath().length > 0", 60, "the robot to move")
             before = await wide.evaluate("[robotPath().length, document.querySelectorAll('#episodes li').length]")
             await wide.click("#reproduce")
             await wide.wait_for("document.getElementById('message').textContent.includes('still reproducing')", 30,
